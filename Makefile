@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 ARGS ?=
 
-.PHONY: install train test lint format bench docker-smoke clean
+.PHONY: install train test lint format bench params repro report docker-smoke clean
 
 $(BIN)/shiftnorm-train: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -34,6 +34,18 @@ format: install
 
 bench: install
 	$(BIN)/shiftnorm-bench $(ARGS)
+
+# The reproduction pipeline (dvc.yaml). `make repro` runs the profile in params.yaml (smoke: ~20 min on
+# 2 CPU cores); `make params PROFILE=paper` recomposes params.yaml from conf/ for another profile.
+PROFILE ?= smoke
+params: install
+	$(BIN)/shiftnorm-pipeline params profile=$(PROFILE)
+
+repro: install
+	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/dvc repro $(ARGS)
+
+report: install
+	$(BIN)/shiftnorm-report $(ARGS)
 
 # Build the Docker image and train in it as the non-root user (exit 77: no Docker daemon here). ARGS: extra Hydra overrides
 docker-smoke:

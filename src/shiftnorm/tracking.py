@@ -60,12 +60,34 @@ def check_tracking_server(uri: str, timeout_s: float = 10.0) -> str | None:
         return f"MLflow tracking server {uri} is unreachable ({reason}); {hint}"
 
 
+def ensure_experiment(uri: str, name: str, artifact_location: str | None) -> str:
+    """The experiment's id, creating it if needed; safe when many runs start at once.
+
+    Lightning's logger checks for the experiment and then creates it: two jobs of an array starting
+    together against one server both see none, and the second fails with RESOURCE_ALREADY_EXISTS.
+    """
+    from mlflow.exceptions import MlflowException
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(uri)
+    experiment = client.get_experiment_by_name(name)
+    if experiment is not None:
+        return experiment.experiment_id
+    try:
+        return client.create_experiment(name, artifact_location=artifact_location)
+    except MlflowException as exc:
+        if exc.error_code != "RESOURCE_ALREADY_EXISTS":
+            raise
+        return client.get_experiment_by_name(name).experiment_id  # another run created it first
+
+
 def make_logger(cfg: DictConfig, launch_dir: Path, run_id: str | None = None) -> MLFlowLogger:
     """A logger on a new run, or on the existing ``run_id`` when resuming."""
     uri = resolve_tracking_uri(cfg.mlflow.tracking_uri, launch_dir)
     artifact_location = cfg.mlflow.artifact_location
     if artifact_location is None and uri.startswith("sqlite:"):
         artifact_location = (launch_dir / "mlruns").resolve().as_uri()
+    ensure_experiment(uri, cfg.mlflow.experiment_name, artifact_location)
     tags = {
         "agent": cfg.agent.name,
         "task": cfg.task.name,

@@ -1,0 +1,23 @@
+# The default profile: the whole pipeline (train grid + report) on a 2-core CPU in about 15 minutes.
+# Tiny budgets and batches: it checks that everything runs end to end; its scores mean nothing.
+name: smoke
+agents: [drqv2, shiftnorm]
+tasks: [cartpole_swingup]
+seeds: [1, 2]
+# Applied on top of every run's composed training config (same keys as conf/config.yaml).
+train:
+  env:
+    image_size: 64  # not 84: halves the encoder's work
+  task:
+    num_train_frames: 3000
+  agent:
+    replay:
+      capacity: 10000
+      batch_size: 32
+    loop:
+      num_seed_frames: 1000
+  eval_every_frames: 1000
+  num_eval_episodes: 1
+  log_every_frames: 500
+  checkpoint:
+    every_frames: 0  # only on a stop signal

@@ -1,0 +1,26 @@
+profile:
+  name: smoke
+  agents:
+  - drqv2
+  - shiftnorm
+  tasks:
+  - cartpole_swingup
+  seeds:
+  - 1
+  - 2
+  train:
+    env:
+      image_size: 64
+    task:
+      num_train_frames: 3000
+    agent:
+      replay:
+        capacity: 10000
+        batch_size: 32
+      loop:
+        num_seed_frames: 1000
+    eval_every_frames: 1000
+    num_eval_episodes: 1
+    log_every_frames: 500
+    checkpoint:
+      every_frames: 0

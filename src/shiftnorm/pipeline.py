@@ -1,0 +1,228 @@
+"""``shiftnorm-pipeline``: the commands of the DVC stages in ``dvc.yaml``.
+
+``shiftnorm-pipeline train --agent A --task T --seed S`` trains one cell of the profile grid that
+``params.yaml`` holds, then writes that run's stage outputs to ``results/<profile>/<A>-<T>-s<S>/``:
+
+- ``metrics.json``: status, frames reached, final eval return (``dvc metrics show``);
+- ``eval.csv``: ``frame,env_step,episode_reward``, one row per evaluation (``dvc plots show``);
+- ``shift.csv``: ``frame,mu_x,mu_y,sigma_x,sigma_y`` of the learned shift (header only for agents
+  without one);
+- ``run/``: the run's log and composed config.
+
+The profile comes from ``params.yaml``, never from ``conf/profile``: ``dvc repro`` does not compose
+(only ``dvc exp run`` does), so a Hydra app that composed the profile itself would silently ignore
+``dvc exp run -S``. ``shiftnorm-pipeline params`` writes ``params.yaml`` from ``conf/pipeline.yaml``
+for ``dvc repro`` users.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import logging
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+import yaml
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+
+from shiftnorm.tracking import resolve_tracking_uri
+
+CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
+RESULTS_DIR = "results"  # the stages' outputs; runs/ holds ad-hoc shiftnorm-train runs
+PROFILE_KEYS = ("name", "agents", "tasks", "seeds", "train")
+SHIFT_SERIES = ("mu_x", "mu_y", "sigma_x", "sigma_y")  # logged as aug/<name> by agents with a learned shift
+
+log = logging.getLogger("shiftnorm")
+
+
+class PipelineError(ValueError):
+    """Bad params.yaml or arguments: one line that names the bad key or value."""
+
+
+def run_name(agent: str, task: str, seed: int) -> str:
+    return f"{agent}-{task}-s{seed}"
+
+
+def run_folder(runs_root: Path, profile: str, agent: str, task: str, seed: int) -> Path:
+    return runs_root / profile / run_name(agent, task, seed)
+
+
+def compose_params(overrides: list[str] | None = None) -> dict[str, Any]:
+    """conf/pipeline.yaml composed as DVC composes it (resolved, no ``hydra`` node)."""
+    from hydra import compose, initialize_config_dir
+
+    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+        cfg = compose("pipeline", overrides=overrides or [])
+    return OmegaConf.to_container(cfg, resolve=True)
+
+
+def write_params(path: Path, overrides: list[str] | None = None) -> None:
+    text = yaml.safe_dump(compose_params(overrides), sort_keys=False)
+    _atomic_write(path, text)
+
+
+def load_profile(params_path: Path) -> dict[str, Any]:
+    if not params_path.is_file():
+        raise PipelineError(f"{params_path}: no such file (write it with `shiftnorm-pipeline params`)")
+    try:
+        params = yaml.safe_load(params_path.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise PipelineError(f"{params_path}: not valid YAML ({str(exc).splitlines()[0]})") from None
+    profile = params.get("profile")
+    if not isinstance(profile, dict):
+        raise PipelineError(f"{params_path}: key 'profile' is missing or not a mapping")
+    for key in PROFILE_KEYS:
+        if key not in profile:
+            raise PipelineError(
+                f"{params_path}: key 'profile.{key}' is missing; a profile has {PROFILE_KEYS}"
+            )
+    for key in ("agents", "tasks", "seeds"):
+        if not isinstance(profile[key], list) or not profile[key]:
+            raise PipelineError(
+                f"{params_path}: 'profile.{key}' must be a non-empty list, got {profile[key]!r}"
+            )
+    if not isinstance(profile["train"], dict):
+        raise PipelineError(f"{params_path}: 'profile.train' must be a mapping of training-config keys")
+    return profile
+
+
+def training_config(profile: dict[str, Any], agent: str, task: str, seed: int) -> DictConfig:
+    """conf/config.yaml for this cell, with the profile's ``train`` values on top and fixed paths."""
+    from hydra import compose, initialize_config_dir
+    from hydra.errors import HydraException
+
+    for key, value, allowed in (("agent", agent, "agents"), ("task", task, "tasks"), ("seed", seed, "seeds")):
+        if value not in profile[allowed]:
+            raise PipelineError(f"--{key} {value!r} is not in profile.{allowed} {profile[allowed]}")
+    try:
+        with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+            cfg = compose("config", overrides=[f"agent={agent}", f"task={task}", f"seed={seed}"])
+    except HydraException as exc:
+        raise PipelineError(f"cannot compose agent={agent} task={task}: {str(exc).splitlines()[0]}") from None
+    name = profile["name"]
+    fixed = {
+        "run_dir": f"{RESULTS_DIR}/{name}/{run_name(agent, task, seed)}/run",
+        # apart from ad-hoc runs of the same name, so resume=auto only continues this profile's run
+        "checkpoint": {"dir": f"checkpoints/pipeline/{name}/{run_name(agent, task, seed)}"},
+        "mlflow": {"experiment_name": f"shiftnorm-{name}"},
+    }
+    try:
+        return OmegaConf.merge(cfg, fixed, profile["train"])
+    except OmegaConfBaseException as exc:
+        raise PipelineError(f"profile.train: {str(exc).splitlines()[0]}") from None
+
+
+def export_run(client: Any, run_id: str, folder: Path, summary: dict[str, Any]) -> None:
+    """The run's eval curve, shift trajectory and summary from MLflow into the stage's output files."""
+    action_repeat = summary["action_repeat"]
+    evals = _series(client, run_id, "eval/episode_reward")
+    rows = [(frame, frame // action_repeat, value) for frame, value in evals]
+    _write_csv(folder / "eval.csv", ("frame", "env_step", "episode_reward"), rows)
+    shift = {name: dict(_series(client, run_id, f"aug/{name}")) for name in SHIFT_SERIES}
+    frames = sorted(set.intersection(*(set(s) for s in shift.values())))
+    _write_csv(
+        folder / "shift.csv",
+        ("frame", *SHIFT_SERIES),
+        [(f, *(shift[n][f] for n in SHIFT_SERIES)) for f in frames],
+    )
+    summary = {
+        **summary,
+        "final_eval_return": rows[-1][2] if rows else None,
+        "final_eval_frame": rows[-1][0] if rows else None,
+    }
+    _atomic_write(folder / "metrics.json", json.dumps(summary, indent=2) + "\n")
+
+
+def _series(client: Any, run_id: str, key: str) -> list[tuple[int, float]]:
+    """(frame, value) by frame; a metric logged twice at one frame (a resume after SIGKILL
+    re-logs what followed the checkpoint, with the same values) counts once, the latest."""
+    by_frame = {
+        m.step: m.value for m in sorted(client.get_metric_history(run_id, key), key=lambda m: m.timestamp)
+    }
+    return sorted(by_frame.items())
+
+
+def _write_csv(path: Path, header: tuple[str, ...], rows: list[tuple]) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with tmp.open("w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(header)
+        writer.writerows(rows)
+    os.replace(tmp, path)
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def train_cell(params_path: Path, agent: str, task: str, seed: int, launch_dir: Path) -> int:
+    """Train one grid cell and write its outputs; returns the training's exit code."""
+    import torch
+    from mlflow.tracking import MlflowClient
+
+    from shiftnorm.train import run
+
+    profile = load_profile(params_path)
+    cfg = training_config(profile, agent, task, seed)
+    folder = run_folder(launch_dir / RESULTS_DIR, profile["name"], agent, task, seed)
+    torch.set_float32_matmul_precision("high")
+    outcome = run(cfg, launch_dir)  # validates first: exit 2 on bad values, nothing written
+    summary = {
+        "agent": agent,
+        "task": task,
+        "seed": seed,
+        "status": outcome.status,
+        "frames": outcome.frames,
+        "num_train_frames": int(cfg.task.num_train_frames),
+        "action_repeat": int(cfg.task.action_repeat),
+        "run_id": outcome.run_id,
+    }
+    client = MlflowClient(resolve_tracking_uri(cfg.mlflow.tracking_uri, launch_dir))
+    export_run(client, outcome.run_id, folder, summary)
+    log.info(
+        "%s: %s at %d frames; outputs in %s",
+        run_name(agent, task, seed),
+        outcome.status,
+        outcome.frames,
+        folder,
+    )
+    return outcome.exit_code
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="shiftnorm-pipeline", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    p_train = sub.add_parser("train", help="train one cell of the profile grid and write its stage outputs")
+    p_train.add_argument("--agent", required=True)
+    p_train.add_argument("--task", required=True)
+    p_train.add_argument("--seed", required=True, type=int)
+    p_train.add_argument("--params", type=Path, default=Path("params.yaml"))
+    p_params = sub.add_parser(
+        "params", help="write params.yaml from conf/pipeline.yaml (profile=NAME to switch)"
+    )
+    p_params.add_argument("--out", type=Path, default=Path("params.yaml"))
+    p_params.add_argument("overrides", nargs="*", help="Hydra overrides, e.g. profile=paper")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, stream=sys.stdout, format="[%(asctime)s][%(name)s] %(message)s")
+    try:
+        if args.command == "params":
+            write_params(args.out, args.overrides)
+            print(f"wrote {args.out}")
+            return
+        code = train_cell(args.params, args.agent, args.task, args.seed, Path.cwd())
+    except PipelineError as exc:
+        print(f"shiftnorm-pipeline: {exc}", file=sys.stderr)
+        sys.exit(2)
+    if code:
+        sys.exit(code)
+
+
+if __name__ == "__main__":
+    main()

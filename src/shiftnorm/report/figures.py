@@ -1,0 +1,129 @@
+"""PNG figures: learning curves (Figure 2 style), the F.5 ablation (Figure 3 style), learned shifts.
+
+Figures are built with matplotlib's object API on the Agg canvas (no pyplot, no display, no global
+backend state), so the report runs headless and inside tests.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from shiftnorm.report.published import drqv2_curves
+from shiftnorm.report.runs import COMPLETE, PARTIAL, Run
+from shiftnorm.report.stats import STD_DDOF
+
+# F.5's names of the four shift-loss variants, in the paper's order.
+ABLATION_LABELS = {
+    "shiftnorm_critic": "with critic",
+    "shiftnorm_xstats": "with xstats & critic",
+    "shiftnorm_hdist": "with h-dist & critic",
+    "shiftnorm": "with all",
+}
+ABLATION_VARIANTS = ("shiftnorm_critic", "shiftnorm_xstats", "shiftnorm_hdist")  # without "with all"
+
+
+def mean_curve(runs: Sequence[Run]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Frames, mean and population std over the runs that have an evaluation at each frame."""
+    frames = np.unique(np.concatenate([r.eval_frames for r in runs])) if runs else np.zeros(0, dtype=np.int64)
+    means, stds = [], []
+    for f in frames:
+        vals = np.array([r.eval_returns[r.eval_frames == f][0] for r in runs if (r.eval_frames == f).any()])
+        means.append(vals.mean())
+        stds.append(vals.std(ddof=STD_DDOF))
+    return frames, np.asarray(means), np.asarray(stds)
+
+
+def _save(fig: Figure, path: Path) -> Path:
+    FigureCanvasAgg(fig)
+    fig.savefig(path, format="png", dpi=110)
+    return path
+
+
+def curves_figure(
+    path: Path,
+    tasks: Sequence[str],
+    agents: Sequence[str],
+    runs: Sequence[Run],
+    labels: Mapping[str, str] | None = None,
+    title: str = "",
+    published_drqv2: bool = False,
+) -> Path:
+    """One subplot per task: per agent, mean ± std shading over its complete runs vs env frames;
+    partial runs as thin dashed lines of their own (not in the mean)."""
+    labels = labels or {}
+    ncols = min(3, len(tasks))
+    nrows = math.ceil(len(tasks) / ncols)
+    fig = Figure(figsize=(4.6 * ncols, 3.4 * nrows + 0.6), layout="constrained")
+    axes = fig.subplots(nrows, ncols, squeeze=False).ravel()
+    colors = [f"C{i % 10}" for i in range(len(agents))]
+    for ax, task in zip(axes, tasks, strict=False):
+        xmax = 0
+        for agent, color in zip(agents, colors, strict=True):
+            group = [r for r in runs if r.agent == agent and r.task == task and len(r.eval_frames)]
+            complete = [r for r in group if r.state == COMPLETE]
+            label = labels.get(agent, agent)
+            if complete:
+                x, m, s = mean_curve(complete)
+                ax.plot(x, m, color=color, label=f"{label} (n={len(complete)})")
+                ax.fill_between(x, m - s, m + s, color=color, alpha=0.2, linewidth=0)
+                xmax = max(xmax, int(x.max()))
+            for i, r in enumerate(r for r in group if r.state == PARTIAL):
+                ax.plot(
+                    r.eval_frames,
+                    r.eval_returns,
+                    color=color,
+                    linestyle="--",
+                    linewidth=0.8,
+                    label=f"{label} partial run(s)" if i == 0 else None,
+                )
+                xmax = max(xmax, int(r.eval_frames.max()))
+        if published_drqv2 and task in drqv2_curves():
+            points = [p for f, p in sorted(drqv2_curves()[task].items()) if f <= xmax]
+            if points:
+                ax.errorbar(
+                    [p.frames for p in points],
+                    [p.mean for p in points],
+                    yerr=[p.std for p in points],
+                    fmt="kx",
+                    capsize=3,
+                    label="DrQ-v2 published",
+                )
+        ax.set_title(task)
+        ax.set_xlabel("env frames")
+        ax.set_ylabel("episode return")
+        if ax.has_data():
+            ax.legend(fontsize="small")
+        else:
+            ax.text(0.5, 0.5, "no runs with evaluations", ha="center", va="center", transform=ax.transAxes)
+    for ax in axes[len(tasks) :]:
+        ax.set_visible(False)
+    if title:
+        fig.suptitle(title)
+    return _save(fig, path)
+
+
+def shift_figure(path: Path, run: Run) -> Path:
+    """The learned shift's mean (mu_x, mu_y) and spread (sigma_x, sigma_y) in pixels vs env frames."""
+    if run.shift is None:
+        raise ValueError(f"{run.name} has no shift rows")
+    fig = Figure(figsize=(9, 3.4), layout="constrained")
+    ax_mu, ax_sigma = fig.subplots(1, 2)
+    frames = run.shift["frame"]
+    for ax, names, what in (
+        (ax_mu, ("mu_x", "mu_y"), "mean μ"),
+        (ax_sigma, ("sigma_x", "sigma_y"), "spread σ"),
+    ):
+        for name in names:
+            ax.plot(frames, run.shift[name], label=name)
+        ax.set_xlabel("env frames")
+        ax.set_ylabel(f"shift {what} (pixels)")
+        ax.legend(fontsize="small")
+    suffix = "" if run.state == COMPLETE else f" ({run.state}: {run.note})"
+    fig.suptitle(f"learned shift, {run.name}{suffix}")
+    return _save(fig, path)

@@ -1,0 +1,76 @@
+"""Published numbers printed beside ours, from the CSV files in ``data/``.
+
+- ``paper_table2.csv``: the ShiftNorm paper's Table 2 (mean ± std at "100K/500K steps").
+- ``drqv2_published.csv``: DrQ-v2's published learning curves (facebookresearch/drqv2), mean ±
+  population std over ``n`` seeds at env frames; 980k stands for 1M where a curve has no 1M point.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
+
+DATA_DIR = Path(__file__).resolve().parent / "data"
+PAPER_AGENTS = ("shiftnorm", "drqv2", "sac", "ddpg")
+PAPER_TASKS = (
+    "cartpole_swingup",
+    "finger_spin",
+    "pendulum_swingup",
+    "walker_walk",
+    "cheetah_run",
+    "hopper_hop",
+    "quadruped_walk",
+    "reacher_easy",
+    "walker_run",
+)
+# Table 3: action repeat 2, hopper_hop 4; converts the paper's steps to frames on DrQ-v2's curves.
+PAPER_ACTION_REPEAT = {"hopper_hop": 4}
+# How far before a frame budget a published curve point may lie and still stand for it (980k for 1M).
+CURVE_TOLERANCE_FRAMES = 20_000
+
+
+@dataclass(frozen=True)
+class Published:
+    mean: float
+    std: float
+    n: int | None = None  # seeds, where the source says
+    frames: int | None = None  # the curve point's frame (DrQ-v2 curves)
+
+
+def paper_action_repeat(task: str) -> int:
+    return PAPER_ACTION_REPEAT.get(task, 2)
+
+
+def _rows(name: str) -> list[dict[str, str]]:
+    with (DATA_DIR / name).open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+@cache
+def paper_table2() -> dict[tuple[str, str, int], Published]:
+    """(agent, task, budget_steps) -> the paper's mean ± std."""
+    return {
+        (r["agent"], r["task"], int(r["budget_steps"])): Published(float(r["mean"]), float(r["std"]))
+        for r in _rows("paper_table2.csv")
+    }
+
+
+@cache
+def drqv2_curves() -> dict[str, dict[int, Published]]:
+    """task -> frames -> DrQ-v2's published mean ± std."""
+    out: dict[str, dict[int, Published]] = {}
+    for r in _rows("drqv2_published.csv"):
+        frames = int(r["frames"])
+        out.setdefault(r["task"], {})[frames] = Published(
+            float(r["mean"]), float(r["std"]), int(r["n"]), frames
+        )
+    return out
+
+
+def drqv2_curve_at(task: str, frames: int) -> Published | None:
+    """The published DrQ-v2 point at ``frames``, or the last one at most CURVE_TOLERANCE_FRAMES before."""
+    points = drqv2_curves().get(task, {})
+    near = [f for f in points if frames - CURVE_TOLERANCE_FRAMES <= f <= frames]
+    return points[max(near)] if near else None
