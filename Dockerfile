@@ -125,3 +125,5 @@ LABEL org.opencontainers.image.title="shiftnorm" \
       org.opencontainers.image.description="DrQ-v2 / ShiftNorm pixel RL on dm_control (PyTorch Lightning, MLflow, Hydra)" \
       org.opencontainers.image.revision="${GIT_COMMIT}" \
       io.shiftnorm.variant="${VARIANT}"
+# the image has no .git: MLflow's git_commit tag comes from here
+ENV SHIFTNORM_GIT_COMMIT=${GIT_COMMIT}

@@ -403,7 +403,7 @@ phase_start "host checks"
 [ -f "$DATA/mlflow.db" ] || die "no mlflow.db in the mounted folder $DATA: $(ls -A "$DATA")"
 owner=$(stat -c %u "$DATA/mlflow.db")
 [ "$owner" = "$uid" ] || die "mlflow.db belongs to uid $owner, not to the container user $uid"
-python3 - "$DATA/mlflow.db" <<'EOF' || die "the MLflow store in $DATA does not hold a finished run with eval/episode_reward"
+python3 - "$DATA/mlflow.db" "$commit" <<'EOF' || die "the MLflow store in $DATA does not hold a finished run with eval/episode_reward"
 import sqlite3
 import sys
 
@@ -417,6 +417,8 @@ evals = db.execute(
     (run_id,),
 ).fetchall()
 assert evals, f"run {name} has no eval/episode_reward"
+(tag,) = db.execute("SELECT value FROM tags WHERE run_uuid = ? AND key = 'git_commit'", (run_id,)).fetchone()
+assert tag == sys.argv[2], f"run {name}: git_commit tag {tag!r}, built from {sys.argv[2]!r}"
 print(f"docker-smoke:    run {name} ({run_id}) FINISHED; eval/episode_reward {evals}")
 EOF
 phase_end "(mounted folder: $(cd "$DATA" && ls -A | tr '\n' ' '))"

@@ -22,13 +22,14 @@ def resolve_tracking_uri(configured: str | None, launch_dir: Path) -> str:
 
 
 def git_commit(path: Path) -> str:
+    """HEAD of the checkout, else $SHIFTNORM_GIT_COMMIT (set in the Docker image), else "unknown"."""
     try:
         out = subprocess.run(
             ["git", "rev-parse", "HEAD"], cwd=path, capture_output=True, text=True, timeout=10, check=True
         )
         return out.stdout.strip()
     except (OSError, subprocess.SubprocessError):
-        return "unknown"
+        return os.environ.get("SHIFTNORM_GIT_COMMIT", "unknown")
 
 
 def flatten(cfg: dict[str, Any], prefix: str = "") -> dict[str, Any]:
