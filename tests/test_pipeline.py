@@ -14,7 +14,14 @@ import pytest
 import yaml
 
 from shiftnorm.config import validate
-from shiftnorm.pipeline import PipelineError, compose_params, load_profile, train_cell, training_config
+from shiftnorm.pipeline import (
+    PipelineError,
+    compose_params,
+    export_from_mlflow,
+    load_profile,
+    train_cell,
+    training_config,
+)
 from shiftnorm.report.cli import main as report_main
 
 REPO = Path(__file__).resolve().parents[1]
@@ -58,6 +65,7 @@ def test_dvc_grid_follows_the_profile(tmp_path, name):
         (tmp_path / f).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(REPO / f, tmp_path / f)
     (tmp_path / "params.yaml").write_text(yaml.safe_dump(compose_params([f"profile={name}"])))
+    subprocess.run([str(DVC), "config", "core.no_scm", "true"], cwd=tmp_path, check=True)  # no git here
     out = subprocess.run(
         [str(DVC), "stage", "list", "--name-only"], cwd=tmp_path, capture_output=True, text=True, check=True
     ).stdout.split()
@@ -150,6 +158,15 @@ def test_one_cell_writes_its_stage_outputs_and_the_report_reads_them(tmp_path, m
     sigma = [float(r["sigma_x"]) for r in shift]
     assert all(abs(s - 2.582) < 0.05 for s in sigma)  # sigma_0, moved by at most lr-sized Adam steps
     assert (folder / "run" / "train.log").is_file() and (folder / "run" / "config.yaml").is_file()
+
+    # the same files from the MLflow store alone (how cluster grids trained with -m reach the report)
+    written = {f: (folder / f).read_text() for f in ("metrics.json", "eval.csv", "shift.csv")}
+    exported, absent = export_from_mlflow(
+        params, f"sqlite:///{tmp_path}/mlflow.db", "shiftnorm-tiny", tmp_path / "exported"
+    )
+    assert exported == ["shiftnorm-cartpole_swingup-s3"] and absent == []
+    again = tmp_path / "exported" / "tiny" / "shiftnorm-cartpole_swingup-s3"
+    assert {f: (again / f).read_text() for f in written} == written
 
     out = tmp_path / "report"
     report_main(

@@ -138,6 +138,55 @@ def export_run(client: Any, run_id: str, folder: Path, summary: dict[str, Any]) 
     _atomic_write(folder / "metrics.json", json.dumps(summary, indent=2) + "\n")
 
 
+def export_from_mlflow(
+    params_path: Path, tracking_uri: str, experiment: str, results_root: Path
+) -> tuple[list[str], list[str]]:
+    """Write the results folder of every grid cell from the newest matching MLflow run.
+
+    For grids trained outside DVC (``shiftnorm-train -m`` on a cluster): runs are matched by their
+    agent, task and seed tags. Returns (exported, not found); cells with no run are left absent, so
+    the report lists them as missing.
+    """
+    from mlflow.tracking import MlflowClient
+
+    profile = load_profile(params_path)
+    client = MlflowClient(tracking_uri)
+    found = client.get_experiment_by_name(experiment)
+    if found is None:
+        raise PipelineError(f"--experiment {experiment!r}: no such experiment in {tracking_uri}")
+    exported, absent = [], []
+    for agent in profile["agents"]:
+        for task in profile["tasks"]:
+            for seed in profile["seeds"]:
+                name = run_name(agent, task, seed)
+                query = f"tags.agent = '{agent}' and tags.task = '{task}' and tags.seed = '{seed}'"
+                runs = client.search_runs(
+                    [found.experiment_id], query, order_by=["attributes.start_time DESC"], max_results=1
+                )
+                if not runs:
+                    absent.append(name)
+                    continue
+                run = runs[0]
+                folder = run_folder(results_root, profile["name"], agent, task, seed)
+                folder.mkdir(parents=True, exist_ok=True)
+                params = run.data.params
+                steps = [m.step for key in ("eval/episode_reward", "train/episode_reward")
+                         for m in client.get_metric_history(run.info.run_id, key)]  # fmt: skip
+                summary = {
+                    "agent": agent,
+                    "task": task,
+                    "seed": seed,
+                    "status": run.info.status,
+                    "frames": max(steps, default=0),
+                    "num_train_frames": int(params["task.num_train_frames"]),
+                    "action_repeat": int(params["task.action_repeat"]),
+                    "run_id": run.info.run_id,
+                }
+                export_run(client, run.info.run_id, folder, summary)
+                exported.append(name)
+    return exported, absent
+
+
 def _series(client: Any, run_id: str, key: str) -> list[tuple[int, float]]:
     """(frame, value) by frame; a metric logged twice at one frame (a resume after SIGKILL
     re-logs what followed the checkpoint, with the same values) counts once, the latest."""
@@ -204,6 +253,12 @@ def main(argv: list[str] | None = None) -> None:
     p_train.add_argument("--task", required=True)
     p_train.add_argument("--seed", required=True, type=int)
     p_train.add_argument("--params", type=Path, default=Path("params.yaml"))
+    p_export = sub.add_parser(
+        "export", help="write results/ for every grid cell from MLflow runs (cluster grids)"
+    )
+    p_export.add_argument("--tracking-uri", required=True, help="e.g. http://tracking-host:5000")
+    p_export.add_argument("--experiment", default="shiftnorm", help="MLflow experiment of the runs")
+    p_export.add_argument("--params", type=Path, default=Path("params.yaml"))
     p_params = sub.add_parser(
         "params", help="write params.yaml from conf/pipeline.yaml (profile=NAME to switch)"
     )
@@ -215,6 +270,14 @@ def main(argv: list[str] | None = None) -> None:
         if args.command == "params":
             write_params(args.out, args.overrides)
             print(f"wrote {args.out}")
+            return
+        if args.command == "export":
+            done, absent = export_from_mlflow(
+                args.params, args.tracking_uri, args.experiment, Path(RESULTS_DIR)
+            )
+            print(
+                f"exported {len(done)} runs to {RESULTS_DIR}/; no run for {len(absent)}: {' '.join(absent)}"
+            )
             return
         code = train_cell(args.params, args.agent, args.task, args.seed, Path.cwd())
     except PipelineError as exc:
