@@ -18,6 +18,14 @@ resume: auto
 env:
   image_size: 84  # Table 3
   frame_stack: 3  # F.1: stacks of 3 consecutive RGB frames
+  # MuJoCo's rendering effects. The defaults are dm_control's (DrQ-v2's and the paper's pixels).
+  # Switching any off makes rendering cheaper (shadows cost most of a frame on Mesa's llvmpipe, see
+  # docs/benchmarks.md) but CHANGES THE OBSERVATIONS: such runs are not comparable with the paper.
+  render:
+    shadows: true
+    reflections: true  # the mirrored floor
+    skybox: true
+    multisampling: true  # offscreen anti-aliasing (model.vis.quality.offsamples; false sets 0)
 
 # Evaluation: F.1 says "every 20000 environment steps"; we read it as env frames (DrQ-v2 evaluates
 # every 10000 frames), so curves share DrQ-v2's frame axis. Ambiguous in the paper: override freely.
@@ -32,7 +40,19 @@ checkpoint:
 
 trainer:
   accelerator: auto
-  precision: 32-true
+  precision: 32-true  # bf16-mixed: bf16 autocast in every update (acting stays fp32)
+
+# How the same algorithm is executed (docs/benchmarks.md measures each). The defaults are fp32
+# eager, which gives today's reference numbers; a resumed run may change any of these.
+perf:
+  channels_last: false  # conv weights and image batches in channels-last (NHWC) memory format
+  compile: false  # torch.compile every network in place (state_dict keys unchanged)
+  # torch.compile's mode; reduce-overhead also captures CUDA graphs on a GPU (a no-op on CPU)
+  compile_mode: default
+  # where replay frames live: host (numpy), pinned (a torch tensor, page-locked when CUDA is
+  # available, so batches are copied to the GPU asynchronously) or device (a uint8 torch tensor on
+  # the accelerator: batches are gathered there). Samples are identical in every case.
+  replay_frames: host
 
 mlflow:
   tracking_uri: null  # null: $MLFLOW_TRACKING_URI, else sqlite:///<launch dir>/mlflow.db

@@ -30,6 +30,15 @@ BAD = [
     (["task.name=cartpole_nope"], "task.name='cartpole_nope': unknown task"),
     (["task.camera_id=7"], "task.camera_id=7: cartpole_swingup has cameras 0..1"),
     (["trainer.precision=8-bit"], "trainer.precision='8-bit'"),
+    (["perf.channels_last=1"], "perf.channels_last=1: allowed true or false"),
+    (["perf.compile=yes"], "perf.compile='yes': allowed true or false"),
+    (
+        ["perf.compile_mode=fast"],
+        "perf.compile_mode='fast': allowed default, reduce-overhead, max-autotune, max-autotune-no-cud",
+    ),
+    (["perf.replay_frames=gpu"], "perf.replay_frames='gpu': allowed host, pinned, device"),
+    (["env.render.shadows=0"], "env.render.shadows=0: allowed true or false"),
+    (["+env.render.fog=false"], "env.render.fog: unknown key (allowed here: multisampling, reflections"),
     (["agent=shiftnorm", "agent.model.num_views=0"], "agent.model.num_views=0"),
     (["mlflow.tracking_uri=http://127.0.0.1:9"], "MLflow tracking server http://127.0.0.1:9 is unreachable"),
     (["resume=/nonexistent/run"], "resume=/nonexistent/run: no such checkpoint file or folder"),
@@ -82,3 +91,18 @@ def test_cli_prints_one_line_per_error_without_traceback(tmp_path):
     ]
     assert "Traceback" not in proc.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+def test_resume_may_change_execution_modes_but_not_rendering():
+    from shiftnorm.train import _flat, resume_mismatches
+
+    saved = _flat(compose_config(TINY))
+    fast_modes = ["perf.channels_last=true", "perf.compile=true", "perf.replay_frames=device"]
+    fast = compose_config([*TINY, *fast_modes])
+    assert resume_mismatches(fast, saved) == []
+    cheap = compose_config([*TINY, "env.render.shadows=false"])
+    assert resume_mismatches(cheap, saved) == ["env.render.shadows: checkpoint True, now False"]
+    # a checkpoint written before env.render existed ran with every effect on
+    older = {k: v for k, v in saved.items() if not k.startswith(("env.render", "perf"))}
+    assert resume_mismatches(compose_config(TINY), older) == []
+    assert resume_mismatches(cheap, older) == ["env.render.shadows: checkpoint True, now False"]

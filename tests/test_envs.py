@@ -13,7 +13,7 @@ import pytest
 from omegaconf import OmegaConf
 
 # dm_control's suite as the module imported it, after it set MUJOCO_GL=egl for headless rendering
-from shiftnorm.envs.dmc import PAPER_TASKS, DMCPixels, split_task_name, suite
+from shiftnorm.envs.dmc import PAPER_TASKS, DMCPixels, RenderEffects, split_task_name, suite
 
 TASK_DIR = Path(__file__).resolve().parents[1] / "conf" / "task"
 TASK_FILES = sorted(TASK_DIR.glob("*.yaml"))
@@ -249,3 +249,35 @@ def test_step_after_last_requires_reset():
     env = DMCPixels("cartpole_swingup", seed=0, action_repeat=2)
     with pytest.raises(RuntimeError, match="reset"):
         env.step(np.zeros(1, dtype=np.float32))
+
+
+def test_render_effects_map_to_dm_control_flags():
+    assert RenderEffects().flag_overrides() == {} and RenderEffects().is_default
+    cheap = RenderEffects(shadows=False, reflections=False, multisampling=False)
+    assert cheap.flag_overrides() == {"shadow": False, "reflection": False} and not cheap.is_default
+    assert RenderEffects(skybox=False).flag_overrides() == {"skybox": False}
+
+
+@pytest.mark.parametrize(
+    "effects",
+    [
+        RenderEffects(shadows=False),
+        RenderEffects(reflections=False),
+        RenderEffects(skybox=False),
+        RenderEffects(multisampling=False),
+    ],
+    ids=["shadows", "reflections", "skybox", "multisampling"],
+)
+def test_each_cheaper_render_setting_changes_the_pixels_not_the_physics(effects):
+    """Switching an effect off is not free: the observation differs (the documented caveat)."""
+    full = DMCPixels("walker_walk", seed=2)
+    cheap = DMCPixels("walker_walk", seed=2, render=effects)
+    assert cheap.physics.model.vis.quality.offsamples == (4 if effects.multisampling else 0)
+    a, b = full.reset(), cheap.reset()
+    action = np.full(full.action_shape, 0.3, dtype=np.float32)
+    for _ in range(3):
+        a, b = full.step(action), cheap.step(action)
+    np.testing.assert_array_equal(full.physics.data.qpos, cheap.physics.data.qpos)
+    assert a.reward == b.reward
+    assert b.frame.shape == a.frame.shape and b.frame.std() > 0
+    assert not np.array_equal(a.frame, b.frame)

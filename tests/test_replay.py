@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 
 from shiftnorm.replay.sampler import NStepSampler, TransitionArrays
 from shiftnorm.replay.storage import FrameRingStorage
@@ -448,3 +449,63 @@ def test_add_rejects_mismatched_shapes():
     with pytest.raises(ValueError, match="do not match"):
         storage.add(np.zeros((3, 5, 5), np.uint8), np.float32(0.0), 0.0, 1.0, True)
     assert storage.num_added == 0
+
+
+# ----------------------------------------------------------------------------- frame locations
+
+NEEDS_CUDA = pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+LOCATIONS = [
+    ("device", "cpu"),
+    ("pinned", "cpu"),  # page-locked with CUDA, pageable torch memory without
+    pytest.param("device", "cuda", marks=NEEDS_CUDA),
+]
+
+
+@pytest.mark.parametrize(("frames_on", "device"), LOCATIONS)
+def test_torch_frame_storage_samples_exactly_what_the_numpy_one_does(frames_on, device):
+    """Same steps, same RNG: bit-identical batches wherever the frames live, across wrap-around."""
+    host = FrameRingStorage(40, FRAME_SHAPE, (ACTION_DIM,))
+    other = FrameRingStorage(40, FRAME_SHAPE, (ACTION_DIM,), frames_on=frames_on, device=device)
+    assert isinstance(other.frames, torch.Tensor) and other.frames.dtype == torch.uint8
+    pinned = frames_on == "pinned" and torch.cuda.is_available()
+    assert other.frames.is_pinned() == pinned
+    sampler = NStepSampler(nstep=3, discount=0.99, frame_stack=3)
+    for frame, action, reward, discount, first in make_steps(LENGTHS, seed=4):
+        host.add(frame, action, reward, discount, first)
+        other.add(frame, action, reward, discount, first)
+    assert host.num_added > host.capacity  # wrapped around
+    for seed in range(3):
+        a = sampler.sample(host, 32, np.random.default_rng(seed))
+        b = sampler.sample(other, 32, np.random.default_rng(seed))
+        assert isinstance(b.obs, torch.Tensor) and b.obs.device.type == torch.device(device).type
+        assert b.obs.is_pinned() == pinned  # gathered into page-locked memory: async copies
+        np.testing.assert_array_equal(b.obs.cpu().numpy(), a.obs)
+        np.testing.assert_array_equal(b.next_obs.cpu().numpy(), a.next_obs)
+        for key in ("action", "reward", "discount"):
+            np.testing.assert_array_equal(getattr(b, key), getattr(a, key))
+    assert other.bytes_per_step == host.bytes_per_step
+
+
+def test_torch_frame_storage_round_trips_through_the_archive(tmp_path):
+    from shiftnorm.replay.archive import ReplayArchive
+
+    saved = FrameRingStorage(30, FRAME_SHAPE, (ACTION_DIM,), frames_on="device")
+    for frame, action, reward, discount, first in make_steps(LENGTHS, seed=5):
+        saved.add(frame, action, reward, discount, first)
+    archive = ReplayArchive(tmp_path)
+    archive.write(saved, 0)
+    restored = FrameRingStorage(30, FRAME_SHAPE, (ACTION_DIM,))  # numpy, from a torch-written archive
+    archive.restore(restored, saved.num_added, saved._next_episode_step)
+    sampler = NStepSampler(nstep=2, discount=0.9, frame_stack=3)
+    a = sampler.sample(saved, 16, np.random.default_rng(0))
+    b = sampler.sample(restored, 16, np.random.default_rng(0))
+    np.testing.assert_array_equal(a.obs.numpy(), b.obs)
+    np.testing.assert_array_equal(a.next_obs.numpy(), b.next_obs)
+    back = FrameRingStorage(30, FRAME_SHAPE, (ACTION_DIM,), frames_on="device")  # and into torch again
+    archive.restore(back, saved.num_added, saved._next_episode_step)
+    assert torch.equal(back.frames, saved.frames)
+
+
+def test_unknown_frame_location_raises():
+    with pytest.raises(ValueError, match="frames_on='gpu': allowed host, pinned, device"):
+        FrameRingStorage(4, FRAME_SHAPE, (ACTION_DIM,), frames_on="gpu")

@@ -16,6 +16,9 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
+from shiftnorm.agents.execution import COMPILE_MODES
+from shiftnorm.replay.storage import FRAME_LOCATIONS
+
 
 class ConfigError(ValueError):
     """One or more invalid config values; ``errors`` holds one line each."""
@@ -51,7 +54,11 @@ SCHEMA: dict[str, Any] = {
     "run_name": STR,
     "run_dir": STR,
     "resume": Rule((str,), lambda v: bool(v), "'auto', 'never' or a checkpoint path"),
-    "env": {"image_size": _int(lambda v: v >= 16, "an integer >= 16"), "frame_stack": POSITIVE_INT},
+    "env": {
+        "image_size": _int(lambda v: v >= 16, "an integer >= 16"),
+        "frame_stack": POSITIVE_INT,
+        "render": {"shadows": BOOL, "reflections": BOOL, "skybox": BOOL, "multisampling": BOOL},
+    },
     "eval_every_frames": NON_NEGATIVE_INT,
     "num_eval_episodes": POSITIVE_INT,
     "log_every_frames": POSITIVE_INT,
@@ -65,6 +72,12 @@ SCHEMA: dict[str, Any] = {
             lambda v: str(v) in ("32-true", "32", "bf16-mixed", "16-mixed"),
             "32-true, bf16-mixed or 16-mixed",
         ),
+    },
+    "perf": {
+        "channels_last": BOOL,
+        "compile": BOOL,
+        "compile_mode": Rule((str,), lambda v: v in COMPILE_MODES, ", ".join(COMPILE_MODES)),
+        "replay_frames": Rule((str,), lambda v: v in FRAME_LOCATIONS, ", ".join(FRAME_LOCATIONS)),
     },
     "mlflow": {"tracking_uri": OPT_STR, "experiment_name": STR, "artifact_location": OPT_STR},
     "preset": ANY,

@@ -20,6 +20,7 @@ import lightning as L
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from shiftnorm.agents.execution import apply_execution
 from shiftnorm.agents.online import NonFiniteLossError, OnlineAgent
 from shiftnorm.checkpoint import (
     FrameCheckpointer,
@@ -30,7 +31,7 @@ from shiftnorm.checkpoint import (
 )
 from shiftnorm.config import ConfigError, validate
 from shiftnorm.data.stream import OnlineStream
-from shiftnorm.envs.dmc import DMCPixels
+from shiftnorm.envs.dmc import DMCPixels, RenderEffects
 from shiftnorm.progress import FrameProgressBar
 from shiftnorm.replay.archive import ReplayArchive
 from shiftnorm.replay.sampler import NStepSampler
@@ -47,7 +48,15 @@ RESUME_MAY_CHANGE = (
     "trainer.accelerator",
     "checkpoint.keep_last",
     "task.num_train_frames",
+    "perf",  # execution modes and where replay frames live: the same algorithm on another machine
 )
+# Keys added after checkpoints may have been written: a checkpoint without one ran with this value.
+ADDED_KEY_DEFAULTS: dict[str, Any] = {
+    "env.render.shadows": True,
+    "env.render.reflections": True,
+    "env.render.skybox": True,
+    "env.render.multisampling": True,
+}
 
 log = logging.getLogger("shiftnorm")
 
@@ -60,7 +69,17 @@ def make_env(cfg: DictConfig, seed: int) -> DMCPixels:
         frame_stack=cfg.env.frame_stack,
         image_size=cfg.env.image_size,
         camera_id=cfg.task.camera_id,
+        render=RenderEffects(**cfg.env.render),
     )
+
+
+def accelerator_device(accelerator: str) -> torch.device:
+    """The device Lightning will train on for ``trainer.accelerator`` (one device)."""
+    if accelerator in ("auto", "gpu", "cuda") and torch.cuda.is_available():
+        return torch.device("cuda", 0)
+    if accelerator in ("auto", "mps") and torch.backends.mps.is_available():
+        return torch.device("mps")
+    return torch.device("cpu")
 
 
 def build(
@@ -74,8 +93,13 @@ def build(
         cfg.agent.model, obs_shape=train_env.observation_shape, action_shape=train_env.action_shape
     )
     replay = cfg.agent.replay
+    apply_execution(agent, cfg.perf.channels_last, cfg.perf.compile, cfg.perf.compile_mode)
     storage = FrameRingStorage(
-        replay.capacity, (3, cfg.env.image_size, cfg.env.image_size), train_env.action_shape
+        replay.capacity,
+        (3, cfg.env.image_size, cfg.env.image_size),
+        train_env.action_shape,
+        frames_on=cfg.perf.replay_frames,
+        device=accelerator_device(cfg.trainer.accelerator),
     )
     sampler = NStepSampler(replay.nstep, replay.discount, cfg.env.frame_stack)
     stream = OnlineStream(
@@ -104,6 +128,7 @@ def _flat(cfg: DictConfig) -> dict[str, Any]:
 def resume_mismatches(cfg: DictConfig, saved: dict[str, Any]) -> list[str]:
     """Keys whose value differs between the config and the checkpoint's, except those allowed."""
     now = _flat(cfg)
+    saved = {**{k: v for k, v in ADDED_KEY_DEFAULTS.items() if k in now}, **saved}
     keys = set(now) | set(saved)
     free = tuple(RESUME_MAY_CHANGE)
     return sorted(

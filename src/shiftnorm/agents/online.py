@@ -18,6 +18,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from shiftnorm.agents.execution import mark_cuda_graph_step
 from shiftnorm.data.batch import Batch
 
 # Lightning flags the dataloader_iter signature as experimental at every fit; it is this design's choice.
@@ -66,6 +67,7 @@ class OnlineAgent(L.LightningModule):
         self.last_train_reward: float | None = None
         self.last_eval_reward: float | None = None
         self.at_episode_boundary = False  # the latest batch's block ended an episode
+        self.cuda_graph_steps = False  # set by shiftnorm.agents.execution for compile_mode reduce-overhead
 
     # --- acting -----------------------------------------------------------------------------
     def act(self, obs: np.ndarray, env_step: int, eval_mode: bool) -> np.ndarray:
@@ -80,6 +82,7 @@ class OnlineAgent(L.LightningModule):
         batch: Batch = next(dataloader_iter)
         if isinstance(batch, tuple):  # Lightning's fetcher yields (batch, batch_idx, dataloader_idx)
             batch = batch[0]
+        mark_cuda_graph_step(self)
         self.frames, self.fps = batch.frames, batch.collect_fps
         self.at_episode_boundary = batch.at_episode_boundary
         for ep in batch.episodes:

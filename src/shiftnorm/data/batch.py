@@ -40,12 +40,12 @@ class Batch:
 
     @classmethod
     def from_arrays(cls, arrays: TransitionArrays, **progress) -> Batch:
-        return cls(
-            obs=torch.from_numpy(arrays.obs),
+        return cls(  # as_tensor: shares numpy memory, and keeps a replay's torch frames where they are
+            obs=torch.as_tensor(arrays.obs),
             action=torch.from_numpy(arrays.action),
             reward=torch.from_numpy(arrays.reward),
             discount=torch.from_numpy(arrays.discount),
-            next_obs=torch.from_numpy(arrays.next_obs),
+            next_obs=torch.as_tensor(arrays.next_obs),
             **progress,
         )
 

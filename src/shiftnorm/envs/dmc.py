@@ -2,6 +2,9 @@
 
 One env step = ``action_repeat`` simulator steps (frames). Observations are uint8 CHW stacks of the
 last ``frame_stack`` RGB frames, oldest first on the channel axis, as in DrQ-v2.
+
+``RenderEffects`` switches MuJoCo's costlier rendering effects off. The default keeps all of them
+(dm_control's pixels, as DrQ-v2 and the paper see them); any other setting changes the observations.
 """
 
 from __future__ import annotations
@@ -31,6 +34,29 @@ PAPER_TASKS = (
     "reacher_easy",
     "walker_run",
 )
+
+
+@dataclass(frozen=True)
+class RenderEffects:
+    """Which of MuJoCo's rendering effects are on. All on (the default) = dm_control's own pixels.
+
+    On Mesa's llvmpipe (CPU EGL) shadows cost most of a frame, then reflections and multisampling
+    (docs/benchmarks.md). Turning any off changes what the agent sees.
+    """
+
+    shadows: bool = True
+    reflections: bool = True
+    skybox: bool = True
+    multisampling: bool = True  # offscreen anti-aliasing: model.vis.quality.offsamples (0 when off)
+
+    @property
+    def is_default(self) -> bool:
+        return self == RenderEffects()
+
+    def flag_overrides(self) -> dict[str, bool]:
+        """dm_control's ``render_flag_overrides`` for the effects switched off (empty by default)."""
+        flags = {"shadow": self.shadows, "reflection": self.reflections, "skybox": self.skybox}
+        return {name: False for name, on in flags.items() if not on}
 
 
 @dataclass
@@ -73,9 +99,15 @@ class DMCPixels:
         frame_stack: int = 3,
         image_size: int = 84,
         camera_id: int = 0,
+        render: RenderEffects | None = None,
     ) -> None:
         domain, task_name = split_task_name(task)
         self._env = suite.load(domain, task_name, task_kwargs={"random": seed})
+        self.render_effects = render if render is not None else RenderEffects()
+        self._flag_overrides = self.render_effects.flag_overrides() or None
+        if not self.render_effects.multisampling:
+            # read when the offscreen context is created, i.e. at the first render
+            self._env.physics.model.vis.quality.offsamples = 0
         self.action_repeat = action_repeat
         self.frame_stack = frame_stack
         self.image_size = image_size
@@ -91,7 +123,10 @@ class DMCPixels:
 
     def _render(self) -> np.ndarray:
         pixels = self._env.physics.render(
-            height=self.image_size, width=self.image_size, camera_id=self.camera_id
+            height=self.image_size,
+            width=self.image_size,
+            camera_id=self.camera_id,
+            render_flag_overrides=self._flag_overrides,
         )
         return np.ascontiguousarray(pixels.transpose(2, 0, 1))
 

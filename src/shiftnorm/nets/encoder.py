@@ -8,6 +8,34 @@ from torch import nn
 from shiftnorm.nets.init import drqv2_init
 
 
+def to_encoder_layout(x: torch.Tensor, channels_last: bool) -> torch.Tensor:
+    """The image batch in the memory format the conv weights use (no copy when it already is).
+
+    Channels-last (NHWC) lets oneDNN / cuDNN run the convs, BatchNorm and ReLU without reordering;
+    the values and the flattened feature order are the same in either format.
+    """
+    return x.contiguous(memory_format=torch.channels_last) if channels_last else x
+
+
+class _NCHWWithChannelsLastGrad(torch.autograd.Function):
+    """Forward: an NCHW copy (flattening it is then a view, in NCHW feature order). Backward: the
+    gradient handed back in channels-last format, as the layer before produced its output; an NCHW
+    gradient there sends BatchNorm's backward down a mixed-format path about 9x slower on CPU."""
+
+    @staticmethod
+    def forward(ctx: object, x: torch.Tensor) -> torch.Tensor:
+        return x.contiguous()
+
+    @staticmethod
+    def backward(ctx: object, grad: torch.Tensor) -> torch.Tensor:
+        return grad.contiguous(memory_format=torch.channels_last)
+
+
+def flatten_features(h: torch.Tensor, channels_last: bool) -> torch.Tensor:
+    """(B, C, H, W) -> (B, C*H*W) in NCHW order, whatever the memory format."""
+    return (_NCHWWithChannelsLastGrad.apply(h) if channels_last else h).flatten(1)
+
+
 def conv_output_size(image_size: int, num_layers: int = 4) -> int:
     size = (image_size - 3) // 2 + 1  # 3x3, stride 2, no padding
     return size - 2 * (num_layers - 1)  # 3x3, stride 1
@@ -16,6 +44,7 @@ def conv_output_size(image_size: int, num_layers: int = 4) -> int:
 class ConvEncoder(nn.Module):
     def __init__(self, obs_shape: tuple[int, int, int], num_filters: int = 32) -> None:
         super().__init__()
+        self.channels_last = False  # set by shiftnorm.agents.execution with the weights' format
         channels, height, width = obs_shape
         if height != width:
             raise ValueError(f"square observations expected, got {height}x{width}")
@@ -34,8 +63,8 @@ class ConvEncoder(nn.Module):
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """obs: float pixels in [0, 255], (B, C, H, W) -> flat features (B, repr_dim)."""
-        h = self.convnet(obs / 255.0 - 0.5)
-        return h.flatten(1)
+        h = self.convnet(to_encoder_layout(obs, self.channels_last) / 255.0 - 0.5)
+        return flatten_features(h, self.channels_last)
 
 
 class BatchNormConvEncoder(nn.Module):
@@ -48,6 +77,7 @@ class BatchNormConvEncoder(nn.Module):
 
     def __init__(self, obs_shape: tuple[int, int, int], num_filters: int = 32, num_layers: int = 4) -> None:
         super().__init__()
+        self.channels_last = False  # set by shiftnorm.agents.execution with the weights' format
         channels, height, width = obs_shape
         if height != width:
             raise ValueError(f"square observations expected, got {height}x{width}")
@@ -61,13 +91,16 @@ class BatchNormConvEncoder(nn.Module):
         self.apply(drqv2_init)
 
     def forward(self, obs: torch.Tensor, with_stats: bool = False):  # noqa: ANN201
-        h = obs / 255.0 - 0.5
+        h = to_encoder_layout(obs, self.channels_last) / 255.0 - 0.5
         stats = []
         for conv, norm in zip(self.convs, self.norms, strict=True):
             h = torch.relu(conv(h))
             if with_stats:
                 running = (norm.running_mean.detach().clone(), norm.running_var.detach().clone())
-                stats.append((h.mean(dim=(0, 2, 3)), h.var(dim=(0, 2, 3), unbiased=True), *running))
+                # in fp32 even under bf16 autocast: Eq. 9 takes small differences of these statistics
+                # (a no-op for fp32 activations)
+                h32 = h.float()
+                stats.append((h32.mean(dim=(0, 2, 3)), h32.var(dim=(0, 2, 3), unbiased=True), *running))
             h = norm(h)
-        h = h.flatten(1)
+        h = flatten_features(h, self.channels_last)
         return (h, stats) if with_stats else h

@@ -58,7 +58,7 @@ class ReplayArchive:
         path = self.directory / f"seg_{start:012d}_{end:012d}.npz"
         tmp = path.with_name(path.name + ".tmp")
         with open(tmp, "wb") as f:
-            np.savez(f, **{name: getattr(storage, name)[slots] for name in _FIELDS})
+            np.savez(f, **{name: storage.read(name, slots) for name in _FIELDS})
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
@@ -79,7 +79,7 @@ class ReplayArchive:
                 lo = max(start, covered)
                 positions = np.arange(lo, end)
                 for name in _FIELDS:
-                    getattr(storage, name)[positions % storage.capacity] = data[name][lo - start :]
+                    storage.write(name, positions % storage.capacity, data[name][lo - start :])
             covered = end
         if covered != num_added:
             raise ValueError(

@@ -15,17 +15,18 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 
 from shiftnorm.replay.storage import FrameRingStorage
 
 
 @dataclass
 class TransitionArrays:
-    obs: np.ndarray  # uint8 (B, 3k, H, W)
+    obs: np.ndarray | torch.Tensor  # uint8 (B, 3k, H, W); a tensor where the storage keeps torch frames
     action: np.ndarray  # float32 (B, A)
     reward: np.ndarray  # float32 (B, 1)
     discount: np.ndarray  # float32 (B, 1)
-    next_obs: np.ndarray  # uint8 (B, 3k, H, W)
+    next_obs: np.ndarray | torch.Tensor  # uint8 (B, 3k, H, W)
 
 
 class NStepSampler:
@@ -71,9 +72,10 @@ class NStepSampler:
         steps = storage.episode_steps[positions % storage.capacity]
         return positions[:, None] - np.minimum(back[None, :], steps[:, None])
 
-    def gather_stacks(self, storage: FrameRingStorage, positions: np.ndarray) -> np.ndarray:
+    def gather_stacks(self, storage: FrameRingStorage, positions: np.ndarray) -> np.ndarray | torch.Tensor:
+        """(B, k*C, H, W) uint8 stacks, a numpy array or a torch tensor where the storage keeps frames."""
         idx = self.stack_positions(storage, positions) % storage.capacity
-        frames = storage.frames[idx]  # (B, k, C, H, W)
+        frames = storage.gather_frames(idx)  # (B, k, C, H, W)
         b, k, c, h, w = frames.shape
         return frames.reshape(b, k * c, h, w)
 

@@ -1,0 +1,122 @@
+"""shiftnorm-bench at tiny sizes: every section measured, the JSON complete, ratios = value / baseline."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from shiftnorm import bench
+
+TINY_ARGS = [
+    "--agents=drqv2",
+    "--modes=fp32,bf16,cudagraphs",
+    "--batch-size=8",
+    "--updates=2",
+    "--env-steps=2",
+    "--replay-steps=40",
+    "--replay-capacity=60",
+    "--e2e-modes=fp32,bf16",
+    "--e2e-updates=2",
+    "--e2e-batch-size=8",
+    "--e2e-seed-frames=40",
+    "--e2e-capacity=500",
+]
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    path = tmp_path_factory.mktemp("bench") / "bench.json"
+    bench.main([*TINY_ARGS, f"--json={path}"])
+    return json.loads(path.read_text())
+
+
+def _ratios_hold(rows, key, baseline, ratio_key="ratio"):
+    measured = [r for r in rows if r.get(key) is not None]
+    assert measured
+    for row in measured:
+        assert row[ratio_key] == pytest.approx(row[key] / baseline, rel=1e-12)
+
+
+def test_report_names_the_machine_and_the_load(report):
+    assert {"date", "command", "args", "machine", "load_before", "load_after"} <= set(report)
+    assert {"cpu", "cpu_cores", "torch", "device", "MUJOCO_GL"} <= set(report["machine"])
+    assert len(report["load_before"]) == 3
+
+
+def test_env_physics_and_every_render_setting_against_full_effects(report):
+    env = report["env"]
+    assert env["physics_frames_per_s"] > 0 and env["renderer"]
+    rows = {r["setting"]: r for r in env["rows"]}
+    assert list(rows) == list(bench.RENDER_SETTINGS)
+    full = rows["full"]
+    assert full["ratio"] == 1.0 and full["mean_abs_pixel_diff_vs_full"] == 0.0
+    _ratios_hold(env["rows"], "env_frames_per_s", full["env_frames_per_s"])
+    _ratios_hold(env["rows"], "render_ms", full["render_ms"], "render_ms_ratio")
+    assert rows["none"]["mean_abs_pixel_diff_vs_full"] > 0  # cheaper pixels are other pixels
+
+
+def test_replay_locations_against_host(report):
+    rows = {r["frames_on"]: r for r in report["replay"]["rows"]}
+    assert set(rows) == {"host", "device", "pinned"}
+    host = rows["host"]
+    assert host["status"] == "ok" and 21168 <= host["bytes_per_transition"] <= 22 * 1024
+    ok = [r for r in rows.values() if r["status"] == "ok"]
+    _ratios_hold(ok, "add_us", host["add_us"], "add_ratio")
+    _ratios_hold(ok, "sample_ms", host["sample_ms"], "sample_ratio")
+    assert rows["device"]["bytes_per_transition"] == host["bytes_per_transition"]
+
+
+def test_updates_per_mode_against_fp32_eager(report):
+    up = report["updates"]
+    rows = {r["mode"]: r for r in up["rows"]}
+    assert up["batch_size"] == 8 and set(rows) == {"fp32", "bf16", "cudagraphs"}
+    base = rows["fp32"]
+    assert base["status"] == "ok" and base["ratio"] == 1.0 and len(base["samples"]) == 2
+    _ratios_hold(up["rows"], "seconds_per_update", base["seconds_per_update"])
+    if not report["machine"]["device"].startswith("cpu"):
+        pytest.skip("cudagraphs runs on a GPU")
+    assert rows["cudagraphs"]["status"].startswith("skipped") and rows["cudagraphs"]["ratio"] is None
+
+
+def test_e2e_frames_per_s_against_fp32_eager(report):
+    rows = {r["mode"]: r for r in report["e2e"]["rows"]}
+    assert set(rows) == {"fp32", "bf16"} and all(r["status"] == "ok" for r in rows.values())
+    assert all(r["batch_size"] == 8 for r in rows.values())
+    assert rows["fp32"]["frames"] > 0  # frames collected between the first and the last update
+    _ratios_hold(report["e2e"]["rows"], "frames_per_s", rows["fp32"]["frames_per_s"])
+
+
+def test_projection_is_labelled_and_follows_from_the_measured_figures(report):
+    proj = report["projection"]
+    assert proj["kind"].startswith("PROJECTION") and proj["seeds"] == 5 and len(proj["tasks"]) == 9
+    assert proj["frames_per_agent"] == 5 * (4 * 1_000_000 + 5 * 3_000_000)  # 380M frames for 4 agents
+    assert proj["eval_frames_per_train_frame"] == pytest.approx(10 * 1000 / 20000)
+    assert set(proj["agents_not_measured"]) == {"shiftnorm", "sac", "ddpg"}
+    e2e = {r["mode"]: r["frames_per_s"] for r in report["e2e"]["rows"]}
+    env_fps = report["env"]["rows"][0]["env_frames_per_s"]
+    for row in proj["rows"]:
+        assert row["train_hours"] == pytest.approx(proj["frames_per_agent"] / e2e[row["mode"]] / 3600)
+        assert row["eval_hours"] == pytest.approx(0.5 * proj["frames_per_agent"] / env_fps / 3600)
+
+
+def test_a_failing_mode_is_reported_and_the_others_still_run(monkeypatch):
+    make_agent = bench._make_agent
+
+    def fail_for_bf16(cfg, *args):  # noqa: ANN001, ANN202
+        if cfg.trainer.precision == "bf16-mixed":
+            raise RuntimeError("no bf16 here\nsecond line")
+        return make_agent(cfg, *args)
+
+    monkeypatch.setattr(bench, "_make_agent", fail_for_bf16)
+    rec = bench.record_steps("cartpole_swingup", 30)
+    result = bench.bench_updates(rec, ["drqv2"], ["fp32", "bf16"], "cartpole_swingup", 4, 1)
+    rows = {r["mode"]: r for r in result["rows"]}
+    assert rows["bf16"]["status"] == "failed: RuntimeError: no bf16 here"
+    assert rows["bf16"]["seconds_per_update"] is None and rows["bf16"]["ratio"] is None
+    assert rows["fp32"]["status"] == "ok" and rows["fp32"]["seconds_per_update"] > 0
+
+
+def test_unknown_mode_token_fails_before_measuring():
+    with pytest.raises(ValueError, match="unknown mode token 'fp16'"):
+        bench.run(bench.parse_args(["--modes=fp32,fp16"]))
