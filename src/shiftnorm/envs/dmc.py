@@ -22,18 +22,7 @@ if os.environ["MUJOCO_GL"] == "egl":
 
 from dm_control import suite  # noqa: E402
 
-# The nine tasks of the paper (Table 1). Quadruped renders from camera 2, as DrQ-v2 does.
-PAPER_TASKS = (
-    "cartpole_swingup",
-    "finger_spin",
-    "pendulum_swingup",
-    "walker_walk",
-    "cheetah_run",
-    "hopper_hop",
-    "quadruped_walk",
-    "reacher_easy",
-    "walker_run",
-)
+from shiftnorm.paper import PAPER_TASKS  # noqa: E402
 
 
 @dataclass(frozen=True)

@@ -12,19 +12,10 @@ from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 
+from shiftnorm.paper import PAPER_TASKS  # noqa: F401 - re-exported for the report's modules
+
 DATA_DIR = Path(__file__).resolve().parent / "data"
 PAPER_AGENTS = ("shiftnorm", "drqv2", "sac", "ddpg")
-PAPER_TASKS = (
-    "cartpole_swingup",
-    "finger_spin",
-    "pendulum_swingup",
-    "walker_walk",
-    "cheetah_run",
-    "hopper_hop",
-    "quadruped_walk",
-    "reacher_easy",
-    "walker_run",
-)
 # Table 3: action repeat 2, hopper_hop 4; converts the paper's steps to frames on DrQ-v2's curves.
 PAPER_ACTION_REPEAT = {"hopper_hop": 4}
 # How far before a frame budget a published curve point may lie and still stand for it (980k for 1M).

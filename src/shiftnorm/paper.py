@@ -1,0 +1,14 @@
+"""Facts of the paper that several modules need, in one place (light to import: no dm_control)."""
+
+# The nine DeepMind Control tasks of the paper (Table 1 / Table 2), in Table 2's order.
+PAPER_TASKS = (
+    "cartpole_swingup",
+    "finger_spin",
+    "pendulum_swingup",
+    "walker_walk",
+    "cheetah_run",
+    "hopper_hop",
+    "quadruped_walk",
+    "reacher_easy",
+    "walker_run",
+)
