@@ -281,3 +281,21 @@ def test_each_cheaper_render_setting_changes_the_pixels_not_the_physics(effects)
     assert a.reward == b.reward
     assert b.frame.shape == a.frame.shape and b.frame.std() > 0
     assert not np.array_equal(a.frame, b.frame)
+
+
+def test_actions_are_rescaled_to_each_actuators_bounds_on_quadruped_walk():
+    """The policy's -1, +1 and 0 reach MuJoCo as each actuator's minimum, maximum and midpoint.
+
+    quadruped_walk mixes actuator ranges ([-1, 1], [-1, 1.1], [-0.8, 0.8]); the applied control is
+    read back from the simulator (data.ctrl), the bounds from the model's ctrlrange.
+    """
+    env = DMCPixels("quadruped_walk", seed=0, action_repeat=1, image_size=32)
+    low, high = env.physics.model.actuator_ctrlrange.T.copy()
+    assert len(set(zip(low.round(3), high.round(3), strict=True))) >= 3  # not all [-1, 1]
+    env.reset()
+    for unit, expected in [(-1.0, low), (1.0, high), (0.0, (low + high) / 2)]:
+        ts = env.step(np.full(env.action_shape, unit, dtype=np.float32))
+        np.testing.assert_allclose(env.physics.data.ctrl, expected, rtol=0, atol=1e-6)
+        np.testing.assert_array_equal(ts.action, np.full(env.action_shape, unit, dtype=np.float32))
+    with pytest.raises(ValueError, match=r"\[-1, 1\]"):
+        env.step(np.full(env.action_shape, 1.5, dtype=np.float32))

@@ -181,6 +181,49 @@ def test_steps_budget_uses_the_runs_action_repeat(tmp_path: Path) -> None:
         assert value_at(run, Budget(100_000, "frames")).value == 10.0
 
 
+PAPER_SETTINGS = (
+    "ShiftNorm paper Table 2 (Table 3 settings: batch 256, n-step 3, action repeat 2, hopper_hop 4)"
+)
+DRQV2_SETTINGS = (
+    "DrQ-v2 published curves (DrQ-v2's repository settings: action repeat 2 for every task including "
+    "hopper_hop; walker_walk/walker_run at batch 512, n-step 1; batch 256, n-step 3 elsewhere)"
+)
+
+
+def test_page_names_the_settings_of_each_reference_column_and_hopper_action_repeat(tmp_path: Path) -> None:
+    tasks = ["walker_walk", "hopper_hop"]
+    params = write_params(tmp_path, ["drqv2"], tasks, [1])
+    runs = tmp_path / "runs"
+    write_run(runs, "drqv2", "walker_walk", 1, linear_evals(4000, 1000, 1), action_repeat=2)
+    write_run(runs, "drqv2", "hopper_hop", 1, linear_evals(4000, 1000, 1), action_repeat=4)
+    out = tmp_path / "report"
+    build_report(params, runs, out, reps=REPS)
+    page = (out / "README.md").read_text()
+    assert f"- `<agent> (paper)` columns: {PAPER_SETTINGS}." in page
+    assert f"- `DrQ-v2 published curve` column: {DRQV2_SETTINGS}." in page
+    # the steps tables read DrQ-v2's curve at steps x the paper's action repeat: for hopper_hop that
+    # is the same frames as the paper's cells and ours, but half as many of DrQ-v2's own steps
+    hopper = next(line for line in page.splitlines() if line.startswith("- hopper_hop: "))
+    assert "the paper (Table 3) uses action repeat 4, our runs here 4, DrQ-v2's curves 2." in hopper
+    assert "100k / 500k steps are read as 400k / 2M frames (steps x 4)" in hopper
+    assert "which are 200k / 1M of DrQ-v2's own steps: equal frames, not equal steps" in hopper
+    assert "no DrQ-v2 point within 20k frames before 400k, 2M, so those cells show —" in hopper
+    assert "100k / 500k frames are 25k / 125k steps at our action repeat 4" in hopper
+    assert "and 50k / 250k steps on DrQ-v2's curve (action repeat 2)" in hopper
+    assert (out / "table2.md").read_text().count(hopper) == 1  # the same notes head table2.md
+    notes = {(r["source"], r["task"], r["budget"]): r["note"] for r in read_rows(out / "table2.csv")}
+    assert "batch 512, n-step 1, action repeat 2" in notes["drqv2_published", "walker_walk", "100k_frames"]
+    assert "batch 256, n-step 3, action repeat 2" in notes["drqv2_published", "hopper_hop", "100k_frames"]
+    assert "batch 256, n-step 3, action repeat 4" in notes["paper", "hopper_hop", "100k_steps"]
+
+    # without hopper_hop there is no action-repeat note; the paper line needs a paper agent
+    params = write_params(tmp_path, ["shiftnorm_critic"], ["walker_walk"], [1])
+    write_run(runs, "shiftnorm_critic", "walker_walk", 1, linear_evals(4000, 1000, 1))
+    build_report(params, runs, out, reps=REPS)
+    page = (out / "README.md").read_text()
+    assert DRQV2_SETTINGS in page and PAPER_SETTINGS not in page and "- hopper_hop: " not in page
+
+
 def test_partial_and_missing_runs_are_reported_and_not_counted(tmp_path: Path) -> None:
     params = write_params(tmp_path, ["drqv2"], ["cartpole_swingup"], [1, 2, 3])
     runs = tmp_path / "runs"

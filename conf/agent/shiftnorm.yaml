@@ -8,12 +8,18 @@ name: shiftnorm
 
 model:
   _target_: shiftnorm.agents.shiftnorm.ShiftNorm
-  aug_lr: 2.0e-6  # Table 3 augmentation learning rate (Adam), for mu and sigma
+  aug_lr: 2.0e-6  # Table 3 / F.1 augmentation learning rate, for mu and sigma
+  # choice: sgd = Algorithm 2 lines 24-25's plain step mu <- mu - lr * grad (F.1 names Adam only for the
+  # policy and Q-function networks); adam moves each of mu, sigma by at most ~aug_lr px per update
+  aug_optimizer: sgd
   mu_init: 0.0  # mu_0 (pixels)
   # choice: sigma_0 = std of DrQ-v2's uniform integer shift on {-4..4}, sqrt(80/12) = 2.582 px; the paper gives none
   sigma_init: 2.581988897
   num_views: 2  # choice: K shifted views mixed per observation (Section 2.4 gives no K)
-  view_mixing: mean  # Theorem 2.2: the expectation over views, taken on the encoder features
+  # choice: where the K views are mixed (Theorem 2.2 / §2.4 do not say). per_view_norm: the trunks'
+  # BatchNorm normalizes each view, then the views are averaged before tanh, so its running statistics
+  # are those of single views, as acting sees; features: average encoder features before the trunk
+  view_mixing: per_view_norm
   act_with_mean_shift: true  # Algorithm 2 line 9: act on the observation shifted by mu (sigma = 0)
   use_similarity_eq8: true
   use_batchstats_eq9: true
@@ -23,4 +29,6 @@ model:
   similarity_predictor: false  # choice: Eq. 8 has no BYOL predictor; true adds MLP(128, hidden, 128)
   momentum_tau: 1.0e-4  # Table 3 / F.1: tau_m
   batchstats_grad_to_encoder: false  # choice: Eq. 9 is written R_omega, so it moves only mu, sigma
+  # choice: rate of the running average of unshifted statistics that is Eq. 9's E(.|X) (paper gives none)
+  batchstats_ref_rate: 0.01
   update_bn_mode: train  # choice: BatchNorm on batch statistics in every forward of an update

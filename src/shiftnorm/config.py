@@ -121,7 +121,11 @@ MODEL_RULES: dict[str, Rule] = {
     "num_views": POSITIVE_INT,
     "alpha": Rule((int, float), lambda v: v >= 0, "a number >= 0"),
     "lam": Rule((int, float), lambda v: v >= 0, "a number >= 0"),
-    "view_mixing": Rule((str,), lambda v: v == "mean", "'mean'"),
+    "view_mixing": Rule(
+        (str,), lambda v: v in ("features", "per_view_norm"), "'features' or 'per_view_norm'"
+    ),
+    "aug_optimizer": Rule((str,), lambda v: v in ("sgd", "adam"), "'sgd' or 'adam'"),
+    "batchstats_ref_rate": Rule((int, float), lambda v: 0 < v <= 1, "a number in (0, 1]"),
     "update_bn_mode": Rule((str,), lambda v: v in ("train", "eval"), "'train' or 'eval'"),
     "log_every_frames": POSITIVE_INT,
     "critic_target_update_every_steps": POSITIVE_INT,

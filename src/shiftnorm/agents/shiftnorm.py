@@ -8,10 +8,16 @@ DrQ-v2) and the target critic are updated.
 Choices where the paper is silent or ambiguous (each exposed in conf/agent/shiftnorm.yaml):
 - g_xi = conv encoder + critic trunk (the 50-d state the critic reads); f_xi = MLP(50, hidden, 128)
   with ReLU (A.2 suggests "ReLU and MLP"); no BYOL predictor by default (Eq. 8 has none).
-- Eq. 9 reads each conv layer's BatchNorm *input* (post-ReLU), per channel, against that layer's
-  running statistics before the batch; its gradient reaches only mu, sigma (Eq. 9 is written R_omega).
-- K shifted views are encoded in one pass and their encoder features averaged (Theorem 2.2's
-  E_{x'}[.] taken over views); the batch statistics of Eq. 9 are those of all K*B shifted images.
+- Eq. 9 reads each conv layer's BatchNorm *input* (post-ReLU), per channel, for all K*B shifted
+  images; E(.|X) over "the overall observations" is a running average (rate ``batchstats_ref_rate``)
+  of the same statistics on *unshifted* observations (``UnshiftedStatsReference``), fed by a no-grad
+  forward of the online encoder that leaves BatchNorm's buffers alone. Its gradient reaches only
+  mu, sigma (Eq. 9 is written R_omega).
+- K shifted views are encoded in one pass and mixed in the trunks (Theorem 2.2's E_{x'}[.] over
+  views): ``view_mixing`` says whether BatchNorm sees view-averaged features or single views
+  (nets/actor_critic.BatchNormTrunk); the default, per_view_norm, normalizes each view as acting does.
+- mu, sigma follow ``aug_optimizer``: sgd (default), the plain step of Algorithm 2 lines 24-25 (F.1
+  names Adam for the policy and Q-function networks only), or adam.
 - BatchNorm modes: acting and evaluation use running statistics (eval mode); every forward inside
   an update, the target and the momentum networks included, uses batch statistics (train mode) by
   default. Target and momentum networks average the BatchNorm buffers as they average weights.
@@ -29,10 +35,11 @@ from torch import nn
 from shiftnorm.agents.drqv2 import DrQV2
 from shiftnorm.agents.online import evaluation_mode, soft_update
 from shiftnorm.aug.learnable_shift import LearnableShift
-from shiftnorm.nets.actor_critic import batchnorm_trunk, mlp
+from shiftnorm.nets.actor_critic import BatchNormTrunk, mlp
 from shiftnorm.nets.encoder import BatchNormConvEncoder
 
-BNStats = list[tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]]
+LayerStats = list[tuple[torch.Tensor, torch.Tensor]]  # per conv layer: channel means, variances
+AUG_OPTIMIZERS = ("sgd", "adam")
 
 
 def similarity_loss_eq8(online: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -40,17 +47,45 @@ def similarity_loss_eq8(online: torch.Tensor, target: torch.Tensor) -> torch.Ten
     return (2.0 - 2.0 * F.cosine_similarity(online, target.detach(), dim=-1)).mean()
 
 
-def batchstats_regularizer_eq9(stats: BNStats) -> torch.Tensor:
+def batchstats_regularizer_eq9(shifted: LayerStats, reference: LayerStats) -> torch.Tensor:
     """Eq. 9: sum_l ||mu_l(x') - E[mu_l(x)|X]||_2 + sum_l ||sigma_l^2(x') - E[sigma_l^2(x)|X]||_2.
 
-    ``stats`` holds per conv layer l: the shifted batch's channel means and variances and the
-    BatchNorm running mean and variance, the running estimate of the expectation over all data X.
+    ``shifted`` holds per conv layer l the shifted batch's channel means and variances, ``reference``
+    the running estimate of their expectation over unshifted observations X.
     """
     terms = [
-        torch.linalg.vector_norm(mean - running_mean) + torch.linalg.vector_norm(var - running_var)
-        for mean, var, running_mean, running_var in stats
+        torch.linalg.vector_norm(mean - ref_mean) + torch.linalg.vector_norm(var - ref_var)
+        for (mean, var), (ref_mean, ref_var) in zip(shifted, reference, strict=True)
     ]
     return torch.stack(terms).sum()
+
+
+class UnshiftedStatsReference(nn.Module):
+    """E(mu_l(x)|X) and E(sigma_l^2(x)|X) of Eq. 9: running per-channel means and variances of each
+    conv layer's BatchNorm input over unshifted observations, averaged at ``rate`` per update (the
+    paper gives no rate). The first batch initializes them; they are buffers, saved in checkpoints.
+    """
+
+    def __init__(self, num_layers: int, channels: int, rate: float) -> None:
+        super().__init__()
+        if not 0.0 < rate <= 1.0:
+            raise ValueError(f"batchstats_ref_rate must be in (0, 1], got {rate}")
+        self.rate = rate
+        self.register_buffer("mean", torch.zeros(num_layers, channels))
+        self.register_buffer("var", torch.ones(num_layers, channels))
+        self.register_buffer("initialized", torch.zeros((), dtype=torch.bool))
+
+    @torch.no_grad()
+    def update(self, unshifted: LayerStats) -> None:
+        batch_mean = torch.stack([m for m, _ in unshifted]).to(self.mean.dtype)
+        batch_var = torch.stack([v for _, v in unshifted]).to(self.var.dtype)
+        weight = torch.where(self.initialized, self.rate, 1.0).to(self.mean.dtype)  # no host sync
+        self.mean.lerp_(batch_mean, weight)
+        self.var.lerp_(batch_var, weight)
+        self.initialized.fill_(True)
+
+    def stats(self) -> LayerStats:
+        return list(zip(self.mean.unbind(0), self.var.unbind(0), strict=True))
 
 
 def total_objective_eq10(
@@ -88,6 +123,7 @@ class ShiftNorm(DrQV2):
         num_expl_steps: int,
         shift_pad: int,
         aug_lr: float,
+        aug_optimizer: str,
         mu_init: float,
         sigma_init: float,
         num_views: int,
@@ -101,16 +137,18 @@ class ShiftNorm(DrQV2):
         similarity_predictor: bool,
         momentum_tau: float,
         batchstats_grad_to_encoder: bool,
+        batchstats_ref_rate: float,
         update_bn_mode: str = "train",
         log_every_frames: int = 1000,
     ) -> None:
-        if view_mixing != "mean":
-            raise ValueError(f"view_mixing={view_mixing!r} is not supported: allowed 'mean'")
+        if aug_optimizer not in AUG_OPTIMIZERS:
+            raise ValueError(f"aug_optimizer={aug_optimizer!r}: allowed 'sgd' or 'adam'")
         if update_bn_mode not in ("train", "eval"):
             raise ValueError(f"update_bn_mode={update_bn_mode!r}: allowed 'train' or 'eval'")
         if num_views < 1:
             raise ValueError(f"num_views must be >= 1, got {num_views}")
         self._shift_init = (mu_init, sigma_init)
+        self.view_mixing = view_mixing  # read by make_trunk, inside DrQ-v2's constructor
         super().__init__(
             obs_shape,
             action_shape,
@@ -126,6 +164,7 @@ class ShiftNorm(DrQV2):
         )
         self.save_hyperparameters(logger=False)
         self.aug_lr = aug_lr
+        self.aug_optimizer = aug_optimizer
         self.num_views = num_views
         self.act_with_mean_shift = act_with_mean_shift
         self.use_similarity_eq8 = use_similarity_eq8
@@ -134,6 +173,10 @@ class ShiftNorm(DrQV2):
         self.momentum_tau = momentum_tau
         self.batchstats_grad_to_encoder = batchstats_grad_to_encoder
         self.update_bn_mode = update_bn_mode
+        if use_batchstats_eq9:
+            self.batchstats_reference = UnshiftedStatsReference(
+                len(self.encoder.norms), self.encoder.num_filters, batchstats_ref_rate
+            )
         if use_similarity_eq8:  # the projector and momentum networks exist only when Eq. 8 is on
             self.projector = mlp(feature_dim, hidden_dim, similarity_dim)
             self.predictor = (
@@ -148,7 +191,7 @@ class ShiftNorm(DrQV2):
         return BatchNormConvEncoder(obs_shape)
 
     def make_trunk(self, repr_dim: int, feature_dim: int) -> nn.Module:
-        return batchnorm_trunk(repr_dim, feature_dim)
+        return BatchNormTrunk(repr_dim, feature_dim, self.view_mixing)
 
     def make_aug(self, pad: int) -> nn.Module:
         mu_init, sigma_init = self._shift_init
@@ -161,9 +204,15 @@ class ShiftNorm(DrQV2):
         return [
             torch.optim.Adam(self.encoder.parameters(), lr=self.lr),
             torch.optim.Adam(critic_params, lr=self.lr),
-            torch.optim.Adam(self.aug.parameters(), lr=self.aug_lr),  # mu, sigma: F.1's 2e-6
+            self.make_aug_optimizer(),
             torch.optim.Adam(self.actor.parameters(), lr=self.lr),
         ]
+
+    def make_aug_optimizer(self) -> torch.optim.Optimizer:
+        """mu, sigma at F.1's 2e-6: a plain gradient step (Algorithm 2 lines 24-25) or Adam."""
+        if self.aug_optimizer == "sgd":
+            return torch.optim.SGD(self.aug.parameters(), lr=self.aug_lr)
+        return torch.optim.Adam(self.aug.parameters(), lr=self.aug_lr)
 
     def encode_for_acting(self, obs: torch.Tensor) -> torch.Tensor:
         """Algorithm 2 line 9: act on TRANSFORM(x_t) with sigma = 0, i.e. shifted by mu."""
@@ -171,14 +220,23 @@ class ShiftNorm(DrQV2):
 
     def encode_views(
         self, obs: torch.Tensor, with_stats: bool = False
-    ) -> tuple[torch.Tensor, BNStats | None]:
-        """K shifted views per observation encoded in one pass, their features averaged (Thm 2.2).
+    ) -> tuple[torch.Tensor, LayerStats | None]:
+        """K shifted views per observation encoded in one pass (Thm 2.2), mixed later by the trunks.
 
-        Returns the mixed features (B, repr_dim) and, with ``with_stats``, Eq. 9's layer statistics.
+        Returns the features of every view (K, B, repr_dim) and, with ``with_stats``, the shifted
+        batch's layer statistics for Eq. 9.
         """
         views = self.aug(obs.repeat(self.num_views, 1, 1, 1))  # (K*B, C, H, W), one shift per image
         h, stats = self.encoder(views, with_stats=True) if with_stats else (self.encoder(views), None)
-        return h.view(self.num_views, obs.shape[0], -1).mean(dim=0), stats
+        return h.view(self.num_views, obs.shape[0], -1), stats
+
+    def batchstats_eq9(self, obs: torch.Tensor, shifted: LayerStats) -> torch.Tensor:
+        """Eq. 9 of the shifted views' statistics against E(.|X), after X's running estimate takes in
+        this batch's unshifted observations (a no-grad forward leaving BatchNorm's buffers alone)."""
+        with torch.no_grad():
+            _, unshifted = self.encoder(obs, with_stats=True, track_running=False)
+        self.batchstats_reference.update(unshifted)
+        return batchstats_regularizer_eq9(shifted, self.batchstats_reference.stats())
 
     def similarity_target(self, obs: torch.Tensor) -> torch.Tensor:
         """f~(g~(x_t)) of the momentum networks on the unshifted observation."""
@@ -212,7 +270,7 @@ class ShiftNorm(DrQV2):
         if self.use_similarity_eq8:
             online = self.predictor(self.projector(features))
             loss_eq8 = similarity_loss_eq8(online, self.similarity_target(obs))
-        loss_eq9 = batchstats_regularizer_eq9(stats) if self.use_batchstats_eq9 else None
+        loss_eq9 = self.batchstats_eq9(obs, stats) if self.use_batchstats_eq9 else None
         loss_eq10 = total_objective_eq10(loss_eq7, loss_eq9, loss_eq8, self.alpha, self.lam)
 
         encoder_opt.zero_grad(set_to_none=True)
@@ -259,6 +317,9 @@ class ShiftNorm(DrQV2):
             "aug/mu_y": mu[1],
             "aug/sigma_x": sigma[0],
             "aug/sigma_y": sigma[1],
+            # how far the optimizer has moved the shift from (mu_0, sigma_0), in pixels
+            "aug/mu_drift": torch.linalg.vector_norm(mu - self._shift_init[0]),
+            "aug/sigma_drift": torch.linalg.vector_norm(sigma - self._shift_init[1]),
             "aug/grad_norm_mu": grad_mu,
             "aug/grad_norm_sigma": grad_sigma,
             **critic_info,

@@ -104,8 +104,8 @@ class DMCPixels:
         spec = self._env.action_spec()
         self.action_shape: tuple[int, ...] = tuple(spec.shape)
         self._action_dtype = spec.dtype
-        self._action_min = spec.minimum
-        self._action_max = spec.maximum
+        self._action_min = np.asarray(spec.minimum, dtype=np.float64)
+        self._action_max = np.asarray(spec.maximum, dtype=np.float64)
         self.observation_shape = (3 * frame_stack, image_size, image_size)
         self._frames: deque[np.ndarray] = deque(maxlen=frame_stack)
         self._needs_reset = True
@@ -137,7 +137,7 @@ class DMCPixels:
         action = np.asarray(action, dtype=np.float32)
         if action.shape != self.action_shape:
             raise ValueError(f"action has shape {action.shape}, expected {self.action_shape}")
-        env_action = action.astype(self._action_dtype)
+        env_action = self.to_actuator_range(action)
         reward, discount = 0.0, 1.0
         for _ in range(self.action_repeat):
             ts = self._env.step(env_action)
@@ -152,6 +152,18 @@ class DMCPixels:
         return TimeStep(
             self._stack(), frame, action, float(reward), float(discount), first=False, last=ts.last()
         )
+
+    def to_actuator_range(self, action: np.ndarray) -> np.ndarray:
+        """The policy's [-1, 1] mapped affinely onto each actuator's [minimum, maximum], as DrQ-v2 does.
+
+        -1 -> minimum, +1 -> maximum, 0 -> the midpoint (quadruped_walk's actuators are not all
+        [-1, 1]). Agents and the replay keep the policy's [-1, 1] actions.
+        """
+        if np.any(np.abs(action) > 1.0 + 1e-6):
+            raise ValueError(f"action {action} outside the policy's range [-1, 1]")
+        unit = (np.clip(action, -1.0, 1.0).astype(np.float64) + 1.0) / 2.0
+        scaled = self._action_min + unit * (self._action_max - self._action_min)
+        return scaled.astype(self._action_dtype)
 
     def random_state(self) -> tuple:
         """The task's RandomState, which alone decides the next reset's initial state."""

@@ -23,9 +23,37 @@ def layernorm_trunk(repr_dim: int, feature_dim: int) -> nn.Sequential:
     return nn.Sequential(nn.Linear(repr_dim, feature_dim), nn.LayerNorm(feature_dim), nn.Tanh())
 
 
-def batchnorm_trunk(repr_dim: int, feature_dim: int) -> nn.Sequential:
-    """ShiftNorm's trunk (F.3): BatchNorm instead of LayerNorm on the fully connected layer, then tanh."""
-    return nn.Sequential(nn.Linear(repr_dim, feature_dim), nn.BatchNorm1d(feature_dim), nn.Tanh())
+VIEW_MIXING = ("features", "per_view_norm")
+
+
+class BatchNormTrunk(nn.Sequential):
+    """ShiftNorm's trunk (F.3): Linear -> BatchNorm1d -> tanh, BatchNorm instead of DrQ-v2's LayerNorm.
+
+    Given K views of each observation, (K, B, repr_dim), it also mixes them (Theorem 2.2's expectation
+    over shifted views, §2.4's "mixup the learned hidden state"); the paper does not say where:
+    - ``features``: average the encoder features, then Linear and BatchNorm (BatchNorm's running
+      statistics then describe view-averaged features, while acting feeds a single view);
+    - ``per_view_norm``: Linear and BatchNorm on every view, then average before tanh (BatchNorm's
+      running statistics describe single views, as acting sees them).
+    Linear commutes with the average, so the two differ only in what BatchNorm normalizes.
+    A (B, repr_dim) input (acting, or one view) is a plain Linear -> BatchNorm -> tanh.
+    """
+
+    def __init__(self, repr_dim: int, feature_dim: int, view_mixing: str = "features") -> None:
+        if view_mixing not in VIEW_MIXING:
+            raise ValueError(f"view_mixing={view_mixing!r}: allowed {' or '.join(map(repr, VIEW_MIXING))}")
+        super().__init__(nn.Linear(repr_dim, feature_dim), nn.BatchNorm1d(feature_dim), nn.Tanh())
+        self.view_mixing = view_mixing
+
+    def forward(self, h: torch.Tensor) -> torch.Tensor:
+        linear, norm, tanh = self
+        if h.dim() == 2:
+            return tanh(norm(linear(h)))
+        if self.view_mixing == "features":
+            return tanh(norm(linear(h.mean(dim=0))))
+        views, batch = h.shape[:2]
+        normalized = norm(linear(h.reshape(views * batch, -1)))
+        return tanh(normalized.view(views, batch, -1).mean(dim=0))
 
 
 class Actor(nn.Module):

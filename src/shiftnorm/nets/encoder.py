@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from shiftnorm.nets.init import drqv2_init
@@ -71,8 +72,9 @@ class BatchNormConvEncoder(nn.Module):
     """ShiftNorm's encoder (F.3): DrQ-v2's convnet with BatchNorm after each ReLU.
 
     ``forward(obs, with_stats=True)`` also returns, per conv layer, the batch mean and (unbiased)
-    variance per channel of the BatchNorm *input* together with the running statistics as they
-    stood before this batch: what the batch-statistics regularizer (Eq. 9) compares.
+    variance per channel of the BatchNorm *input*: the statistics Eq. 9 compares. With
+    ``track_running=False`` BatchNorm normalizes as its mode says but leaves its running buffers
+    alone (Eq. 9's reference forward on unshifted observations must not move them).
     """
 
     def __init__(self, obs_shape: tuple[int, int, int], num_filters: int = 32, num_layers: int = 4) -> None:
@@ -87,20 +89,23 @@ class BatchNormConvEncoder(nn.Module):
             nn.Conv2d(c, num_filters, 3, stride=s) for c, s in zip(in_channels, strides, strict=True)
         )
         self.norms = nn.ModuleList(nn.BatchNorm2d(num_filters) for _ in range(num_layers))
+        self.num_filters = num_filters
         self.repr_dim = num_filters * conv_output_size(height, num_layers) ** 2
         self.apply(drqv2_init)
 
-    def forward(self, obs: torch.Tensor, with_stats: bool = False):  # noqa: ANN201
+    def forward(self, obs: torch.Tensor, with_stats: bool = False, track_running: bool = True):  # noqa: ANN201
         h = to_encoder_layout(obs, self.channels_last) / 255.0 - 0.5
         stats = []
         for conv, norm in zip(self.convs, self.norms, strict=True):
             h = torch.relu(conv(h))
             if with_stats:
-                running = (norm.running_mean.detach().clone(), norm.running_var.detach().clone())
                 # in fp32 even under bf16 autocast: Eq. 9 takes small differences of these statistics
                 # (a no-op for fp32 activations)
                 h32 = h.float()
-                stats.append((h32.mean(dim=(0, 2, 3)), h32.var(dim=(0, 2, 3), unbiased=True), *running))
-            h = norm(h)
+                stats.append((h32.mean(dim=(0, 2, 3)), h32.var(dim=(0, 2, 3), unbiased=True)))
+            if track_running or not norm.training:
+                h = norm(h)
+            else:  # batch statistics, running buffers untouched
+                h = F.batch_norm(h, None, None, norm.weight, norm.bias, True, 0.0, norm.eps)
         h = flatten_features(h, self.channels_last)
         return (h, stats) if with_stats else h

@@ -3,6 +3,8 @@
 - ``paper_table2.csv``: the ShiftNorm paper's Table 2 (mean ± std at "100K/500K steps").
 - ``drqv2_published.csv``: DrQ-v2's published learning curves (facebookresearch/drqv2), mean ±
   population std over ``n`` seeds at env frames; 980k stands for 1M where a curve has no 1M point.
+  They come from DrQ-v2's own settings (``drqv2_settings``), which differ from the paper's Table 3
+  (``paper_settings``) on the walkers' batch and n-step and on hopper_hop's action repeat.
 """
 
 from __future__ import annotations
@@ -17,7 +19,16 @@ from shiftnorm.paper import PAPER_TASKS  # noqa: F401 - re-exported for the repo
 DATA_DIR = Path(__file__).resolve().parent / "data"
 PAPER_AGENTS = ("shiftnorm", "drqv2", "sac", "ddpg")
 # Table 3: action repeat 2, hopper_hop 4; converts the paper's steps to frames on DrQ-v2's curves.
-PAPER_ACTION_REPEAT = {"hopper_hop": 4}
+PAPER_DEFAULT_ACTION_REPEAT = 2
+PAPER_ACTION_REPEAT = {"hopper_hop": 4}  # the tasks that leave the default
+PAPER_BATCH_SIZE, PAPER_NSTEP = 256, 3  # Table 3, every task
+# DrQ-v2's curves were trained with its repository's configs (facebookresearch/drqv2): cfgs/config.yaml
+# has action_repeat 2, batch_size 256, nstep 3; cfgs/task/walker_{walk,run,stand}.yaml override
+# batch_size 512 and nstep 1, and no task overrides action_repeat (hopper_hop included).
+DRQV2_ACTION_REPEAT = 2
+# task -> (batch_size, nstep)
+DRQV2_REPLAY = {"walker_walk": (512, 1), "walker_run": (512, 1), "walker_stand": (512, 1)}
+DRQV2_DEFAULT_REPLAY = (256, 3)
 # How far before a frame budget a published curve point may lie and still stand for it (980k for 1M).
 CURVE_TOLERANCE_FRAMES = 20_000
 
@@ -30,8 +41,28 @@ class Published:
     frames: int | None = None  # the curve point's frame (DrQ-v2 curves)
 
 
+@dataclass(frozen=True)
+class Settings:
+    """The training settings behind a reference number that differ between the two sources."""
+
+    batch_size: int
+    nstep: int
+    action_repeat: int
+
+    def __str__(self) -> str:
+        return f"batch {self.batch_size}, n-step {self.nstep}, action repeat {self.action_repeat}"
+
+
 def paper_action_repeat(task: str) -> int:
-    return PAPER_ACTION_REPEAT.get(task, 2)
+    return PAPER_ACTION_REPEAT.get(task, PAPER_DEFAULT_ACTION_REPEAT)
+
+
+def paper_settings(task: str) -> Settings:
+    return Settings(PAPER_BATCH_SIZE, PAPER_NSTEP, paper_action_repeat(task))
+
+
+def drqv2_settings(task: str) -> Settings:
+    return Settings(*DRQV2_REPLAY.get(task, DRQV2_DEFAULT_REPLAY), DRQV2_ACTION_REPEAT)
 
 
 def _rows(name: str) -> list[dict[str, str]]:

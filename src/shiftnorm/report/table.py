@@ -10,10 +10,21 @@ from pathlib import Path
 from shiftnorm.report.budgets import BUDGETS, FINAL, Budget, Lookup, final_value, fmt_frames, value_at
 from shiftnorm.report.params import Profile
 from shiftnorm.report.published import (
+    CURVE_TOLERANCE_FRAMES,
+    DRQV2_ACTION_REPEAT,
+    DRQV2_DEFAULT_REPLAY,
+    DRQV2_REPLAY,
+    PAPER_ACTION_REPEAT,
     PAPER_AGENTS,
+    PAPER_BATCH_SIZE,
+    PAPER_DEFAULT_ACTION_REPEAT,
+    PAPER_NSTEP,
+    PAPER_TASKS,
     Published,
     drqv2_curve_at,
+    drqv2_settings,
     paper_action_repeat,
+    paper_settings,
     paper_table2,
 )
 from shiftnorm.report.runs import MISSING, Run
@@ -164,6 +175,83 @@ def _curve_frames(task: str, budget: Budget) -> int:
     return budget.amount * paper_action_repeat(task) if budget.unit == "steps" else budget.amount
 
 
+def paper_settings_line() -> str:
+    ars = ", ".join(f"{t} {a}" for t, a in PAPER_ACTION_REPEAT.items())
+    return (
+        f"ShiftNorm paper Table 2 (Table 3 settings: batch {PAPER_BATCH_SIZE}, n-step {PAPER_NSTEP}, "
+        f"action repeat {PAPER_DEFAULT_ACTION_REPEAT}, {ars})"
+    )
+
+
+def drqv2_settings_line() -> str:
+    # grouped by setting so the line lists only the curves' tasks that leave DrQ-v2's defaults
+    groups: dict[tuple[int, int], list[str]] = {}
+    for task in PAPER_TASKS:
+        if task in DRQV2_REPLAY:
+            groups.setdefault(DRQV2_REPLAY[task], []).append(task)
+    special = "; ".join(f"{'/'.join(ts)} at batch {b}, n-step {n}" for (b, n), ts in groups.items())
+    batch, nstep = DRQV2_DEFAULT_REPLAY
+    return (
+        f"DrQ-v2 published curves (DrQ-v2's repository settings: action repeat {DRQV2_ACTION_REPEAT} for "
+        f"every task including {', '.join(PAPER_ACTION_REPEAT)}; {special}; batch {batch}, n-step {nstep} "
+        "elsewhere)"
+    )
+
+
+def _amounts(values: Sequence[int]) -> str:
+    return " / ".join(fmt_frames(v) for v in values)
+
+
+def action_repeat_notes(profile: Profile, runs: Sequence[Run]) -> list[str]:
+    """One bullet per profile task whose action repeat differs between the paper and DrQ-v2's curves.
+
+    The steps tables read DrQ-v2's curve at steps x the *paper's* action repeat (``_curve_frames``), so
+    for such a task that column sits at the paper's frames but at a different number of DrQ-v2 steps.
+    """
+    steps_budgets = [b for b in BUDGETS if b.unit == "steps"]
+    steps = [b.amount for b in steps_budgets]
+    frames = [b.amount for b in BUDGETS if b.unit == "frames"]
+    notes = []
+    for task in profile.tasks:
+        paper_ar, drq_ar = paper_action_repeat(task), DRQV2_ACTION_REPEAT
+        if paper_ar == drq_ar:
+            continue
+        ours = _task_action_repeats(profile, runs, task)
+        at = [_curve_frames(task, b) for b in steps_budgets]  # where the steps tables read the curve
+        absent = [f for f in at if drqv2_curve_at(task, f) is None]
+        text = (
+            f"- {task}: the paper (Table 3) uses action repeat {paper_ar}, our runs here "
+            f"{', '.join(map(str, ours)) or 'unknown'}, DrQ-v2's curves {drq_ar}. Steps tables: the "
+            f"paper's {_amounts(steps)} steps are read as {_amounts(at)} frames (steps x {paper_ar}); our "
+            "cells are at steps x each run's own action repeat (the `in frames` column); the DrQ-v2 "
+            f"column is read at the same {_amounts(at)} frames, which are "
+            f"{_amounts([f // drq_ar for f in at])} of DrQ-v2's own steps: equal frames, not equal steps."
+        )
+        if absent:
+            text += (
+                f" `data/drqv2_published.csv` has no DrQ-v2 point within "
+                f"{fmt_frames(CURVE_TOLERANCE_FRAMES)} frames before {', '.join(map(fmt_frames, absent))}, "
+                "so those cells show —."
+            )
+        at_ours = [f"{_amounts([f // a for f in frames])} steps at our action repeat {a}" for a in ours]
+        text += (
+            f" Frames tables (ours and DrQ-v2's curve at the same frames): {_amounts(frames)} frames are "
+            + "".join(f"{t} and " for t in at_ours)
+            + f"{_amounts([f // drq_ar for f in frames])} steps on DrQ-v2's curve (action repeat {drq_ar})."
+        )
+        notes.append(text)
+    return notes
+
+
+def reference_notes(profile: Profile, runs: Sequence[Run]) -> list[str]:
+    """Which settings each reference column was trained with; ours are in each run's ``run/`` config."""
+    lines = ["Reference columns and the settings behind them (our runs: the composed config in `run/`):"]
+    if any(a in PAPER_AGENTS for a in profile.agents):
+        lines.append(f"- `<agent> (paper)` columns: {paper_settings_line()}.")
+    lines.append(f"- `DrQ-v2 published curve` column: {drqv2_settings_line()}.")
+    return [*lines, *action_repeat_notes(profile, runs), ""]
+
+
 def _row(cells: Sequence[str]) -> str:
     return "| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |"
 
@@ -181,6 +269,7 @@ def table2_markdown(profile: Profile, runs: Sequence[Run], cells: dict[tuple[str
         "the run reached the budget); without `*` it is the evaluation at exactly the budget. A missing",
         "cell says why; nothing is filled in or extrapolated.",
         "",
+        *reference_notes(profile, runs),
     ]
     for key in BUDGET_KEYS:
         budget = next((b for b in BUDGETS if b.key == key), None)
@@ -244,13 +333,11 @@ def table2_rows(profile: Profile, cells: dict[tuple[str, str, str], Cell]) -> li
         )
     for task in profile.tasks:
         for budget in BUDGETS:
-            published = [
-                (a, _paper(a, task, budget), "paper", "ShiftNorm paper Table 2") for a in PAPER_AGENTS
-            ]
+            paper_note = f"ShiftNorm paper Table 2 (Table 3 settings: {paper_settings(task)})"
+            published = [(a, _paper(a, task, budget), "paper", paper_note) for a in PAPER_AGENTS]
             curve = drqv2_curve_at(task, _curve_frames(task, budget))
-            published.append(
-                ("drqv2", curve, "drqv2_published", "DrQ-v2 published curve (facebookresearch/drqv2)")
-            )
+            curve_note = f"DrQ-v2 published curve (facebookresearch/drqv2 settings: {drqv2_settings(task)})"
+            published.append(("drqv2", curve, "drqv2_published", curve_note))
             for agent, p, source, note in published:
                 if p is None:
                     continue
