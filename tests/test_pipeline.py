@@ -144,6 +144,12 @@ def test_one_cell_writes_its_stage_outputs_and_the_report_reads_them(tmp_path, m
     folder = tmp_path / "results" / "tiny" / "shiftnorm-cartpole_swingup-s3"
     summary = json.loads((folder / "metrics.json").read_text())
     assert summary["status"] == "FINISHED" and summary["frames"] == 1000 and summary["action_repeat"] == 2
+    assert summary["shift_optimizer"] == {  # what the report needs to state the shift's allowed drift
+        "aug_optimizer": "sgd",
+        "aug_lr": pytest.approx(2e-6),
+        "num_seed_frames": 400,
+        "update_every_steps": 2,
+    }
     evals = _rows(folder / "eval.csv")
     assert [(int(r["frame"]), int(r["env_step"])) for r in evals] == [(0, 0), (500, 250), (1000, 500)]
     client = mlflow.MlflowClient(f"sqlite:///{tmp_path}/mlflow.db")

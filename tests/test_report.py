@@ -58,6 +58,7 @@ def write_run(
     num_train_frames: int | None = None,
     action_repeat: int = 2,
     shift: bool = False,
+    shift_optimizer: dict | None = None,
 ) -> Path:
     folder = runs / profile / f"{agent}-{task}-s{seed}"
     folder.mkdir(parents=True)
@@ -73,6 +74,8 @@ def write_run(
         "run_id": f"id-{agent}-{seed}",
         "final_eval_return": evals[max(evals)],
     }
+    if shift_optimizer is not None:
+        metrics["shift_optimizer"] = shift_optimizer
     (folder / "metrics.json").write_text(json.dumps(metrics))
     with (folder / "eval.csv").open("w", newline="") as f:
         w = csv.writer(f)
@@ -434,3 +437,37 @@ def test_drqv2_published_curves_data_file() -> None:
     cartpole = drqv2_curve_at("cartpole_swingup", 1_000_000)  # no 1M point: 980k stands for it
     assert (cartpole.mean, cartpole.frames) == (865, 980_000)
     assert drqv2_curve_at("hopper_hop", 2_000_000) is None
+
+
+def test_shift_figures_state_the_drift_the_optimizer_allows(tmp_path: Path) -> None:
+    """Adam at 2e-6 bounds each component's drift by lr x updates: the page and figure say so."""
+    params = write_params(tmp_path, ["shiftnorm"], ["walker_walk"], [1, 2])
+    runs = tmp_path / "runs"
+    settings = {"aug_lr": 2e-6, "num_seed_frames": 4000, "update_every_steps": 2}
+    evals = linear_evals(400_000, 100_000, 1)  # shift rows at frames 0 .. 400k, moving 0.01 px per row
+    write_run(
+        runs,
+        "shiftnorm",
+        "walker_walk",
+        1,
+        evals,
+        shift=True,
+        shift_optimizer={"aug_optimizer": "adam", **settings},
+    )
+    write_run(
+        runs,
+        "shiftnorm",
+        "walker_walk",
+        2,
+        evals,
+        shift=True,
+        shift_optimizer={"aug_optimizer": "sgd", **settings},
+    )
+    out = tmp_path / "report"
+    main(["--params", str(params), "--runs", str(runs), "--out", str(out), "--reps", str(REPS)])
+    page = (out / "README.md").read_text()
+    # (400000 - 4000) frames / (2 steps x 2 frames) = 99,000 updates; 2e-6 px each: 0.198 px at most
+    assert "Adam at lr 2e-06: at most ≈0.2 px per component over 99,000 updates" in page
+    assert "SGD at lr 2e-06: lr × gradient per update, no a-priori bound (99,000 updates)" in page
+    assert page.count("largest observed range of μ, σ: 0.04 px") == 2
+    assert is_png(out / "figures" / "shift_shiftnorm-walker_walk-s1.png")

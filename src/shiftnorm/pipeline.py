@@ -30,7 +30,7 @@ import yaml
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from shiftnorm.tracking import resolve_tracking_uri
+from shiftnorm.tracking import flatten, resolve_tracking_uri
 
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 RESULTS_DIR = "results"  # the stages' outputs; runs/ holds ad-hoc shiftnorm-train runs
@@ -117,6 +117,28 @@ def training_config(profile: dict[str, Any], agent: str, task: str, seed: int) -
         raise PipelineError(f"profile.train: {str(exc).splitlines()[0]}") from None
 
 
+# What bounds the learned shift's drift (issue: Adam at 2e-6 moves mu, sigma ~2e-6 px per update at
+# most), read from the flattened config: the MLflow run's params (strings) or the composed config.
+SHIFT_SETTINGS = {
+    "aug_optimizer": ("agent.model.aug_optimizer", str),
+    "aug_lr": ("agent.model.aug_lr", float),
+    "num_seed_frames": ("agent.loop.num_seed_frames", int),
+    "update_every_steps": ("agent.loop.update_every_steps", int),
+}
+
+
+def shift_settings(flat: dict[str, Any]) -> dict[str, Any]:
+    """``{"shift_optimizer": {...}}`` for agents with a learned shift, else ``{}``."""
+    if SHIFT_SETTINGS["aug_optimizer"][0] not in flat:
+        return {}
+    return {
+        "shift_optimizer": {
+            name: kind(float(flat[key])) if kind is int else kind(flat[key])
+            for name, (key, kind) in SHIFT_SETTINGS.items()
+        }
+    }
+
+
 def export_run(client: Any, run_id: str, folder: Path, summary: dict[str, Any]) -> None:
     """The run's eval curve, shift trajectory and summary from MLflow into the stage's output files."""
     action_repeat = summary["action_repeat"]
@@ -181,6 +203,7 @@ def export_from_mlflow(
                     "num_train_frames": int(params["task.num_train_frames"]),
                     "action_repeat": int(params["task.action_repeat"]),
                     "run_id": run.info.run_id,
+                    **shift_settings(params),
                 }
                 export_run(client, run.info.run_id, folder, summary)
                 exported.append(name)
@@ -232,6 +255,7 @@ def train_cell(params_path: Path, agent: str, task: str, seed: int, launch_dir: 
         "num_train_frames": int(cfg.task.num_train_frames),
         "action_repeat": int(cfg.task.action_repeat),
         "run_id": outcome.run_id,
+        **shift_settings(flatten(OmegaConf.to_container(cfg, resolve=True))),
     }
     client = MlflowClient(resolve_tracking_uri(cfg.mlflow.tracking_uri, launch_dir))
     export_run(client, outcome.run_id, folder, summary)

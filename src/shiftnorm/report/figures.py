@@ -15,7 +15,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from shiftnorm.report.published import drqv2_curves
-from shiftnorm.report.runs import COMPLETE, PARTIAL, Run
+from shiftnorm.report.runs import COMPLETE, PARTIAL, SHIFT_COLUMNS, Run
 from shiftnorm.report.stats import STD_DDOF
 
 # F.5's names of the four shift-loss variants, in the paper's order.
@@ -108,11 +108,43 @@ def curves_figure(
     return _save(fig, path)
 
 
+def shift_drift_note(run: Run) -> str:
+    """What the shift's optimizer allows it to move over the run, next to how far it moved.
+
+    Adam moves each of mu_x, mu_y, sigma_x, sigma_y by at most about lr pixels per update, so at F.1's
+    2e-6 the learned shift cannot leave a ~1 px band in a paper-length run; a plain gradient step
+    (sgd) has no such bound. Updates are counted from the seed frames on, one per update_every_steps.
+    """
+    if run.shift is None:
+        return ""
+    frames = run.shift["frame"]
+    moved = max(float(np.ptp(run.shift[name])) for name in SHIFT_COLUMNS[1:])
+    observed = f"largest observed range of μ, σ: {moved:.2g} px"
+    opt = run.shift_optimizer
+    if opt is None or run.action_repeat is None:
+        return f"{observed} (optimizer settings not recorded)"
+    frames_per_update = opt["update_every_steps"] * run.action_repeat
+    updates = max(0, int(frames[-1]) - opt["num_seed_frames"]) // frames_per_update
+    if opt["aug_optimizer"] == "adam":
+        bound = opt["aug_lr"] * updates
+        allowed = (
+            f"Adam at lr {opt['aug_lr']:g}: at most ≈{bound:.2g} px per component over {updates:,} updates"
+        )
+    else:
+        allowed = (
+            f"SGD at lr {opt['aug_lr']:g}: lr × gradient per update, no a-priori bound ({updates:,} updates)"
+        )
+    return f"{allowed}; {observed}"
+
+
 def shift_figure(path: Path, run: Run) -> Path:
-    """The learned shift's mean (mu_x, mu_y) and spread (sigma_x, sigma_y) in pixels vs env frames."""
+    """The learned shift's mean (mu_x, mu_y) and spread (sigma_x, sigma_y) in pixels vs env frames.
+
+    Each axis spans at least 1 px, so a drift of 1e-5 px is drawn flat, not autoscaled into a trend.
+    """
     if run.shift is None:
         raise ValueError(f"{run.name} has no shift rows")
-    fig = Figure(figsize=(9, 3.4), layout="constrained")
+    fig = Figure(figsize=(9, 3.8), layout="constrained")
     ax_mu, ax_sigma = fig.subplots(1, 2)
     frames = run.shift["frame"]
     for ax, names, what in (
@@ -121,9 +153,14 @@ def shift_figure(path: Path, run: Run) -> Path:
     ):
         for name in names:
             ax.plot(frames, run.shift[name], label=name)
+        values = np.concatenate([run.shift[name] for name in names])
+        low, high = float(values.min()), float(values.max())
+        if high - low < 1.0:
+            middle = (low + high) / 2
+            ax.set_ylim(middle - 0.5, middle + 0.5)
         ax.set_xlabel("env frames")
         ax.set_ylabel(f"shift {what} (pixels)")
         ax.legend(fontsize="small")
     suffix = "" if run.state == COMPLETE else f" ({run.state}: {run.note})"
-    fig.suptitle(f"learned shift, {run.name}{suffix}")
+    fig.suptitle(f"learned shift, {run.name}{suffix}\n{shift_drift_note(run)}", fontsize="medium")
     return _save(fig, path)

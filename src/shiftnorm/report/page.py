@@ -7,7 +7,7 @@ from pathlib import Path
 
 from shiftnorm.report.budgets import fmt_frames
 from shiftnorm.report.exports import run_counts
-from shiftnorm.report.figures import ABLATION_LABELS, ABLATION_VARIANTS
+from shiftnorm.report.figures import ABLATION_LABELS, ABLATION_VARIANTS, shift_drift_note
 from shiftnorm.report.iqm import IQMRow, iqm_markdown
 from shiftnorm.report.params import Profile
 from shiftnorm.report.runs import COMPLETE, MISSING, SHIFT_AGENTS, Run
@@ -97,7 +97,8 @@ def render_page(
         out.append("μ (mean) and σ (spread) of the learned shift in pixels, per run with a shift.csv.")
         out.append("")
         for run, png in shift_pngs:
-            out += [f"**{run.name}** ({run.state})", "", f"![shift {run.name}]({png})", ""]
+            note = shift_drift_note(run)
+            out += [f"**{run.name}** ({run.state}): {note}", "", f"![shift {run.name}]({png})", ""]
     else:
         out += ["No planned run has shift rows.", ""]
     no_shift = [r.name for r in runs if r.agent in SHIFT_AGENTS and r.state != MISSING and r.shift is None]

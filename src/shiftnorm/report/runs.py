@@ -51,6 +51,8 @@ class Run:
     eval_frames: np.ndarray = field(default_factory=_empty)  # int64, ascending
     eval_returns: np.ndarray = field(default_factory=_empty)
     shift: dict[str, np.ndarray] | None = None  # SHIFT_COLUMNS -> values; None without shift rows
+    # aug_optimizer, aug_lr, num_seed_frames, update_every_steps of a learned shift (metrics.json)
+    shift_optimizer: dict[str, Any] | None = None
 
     @property
     def name(self) -> str:
@@ -167,6 +169,7 @@ def load_run(folder: Path, agent: str, task: str, seed: int) -> Run:
         eval_frames=frames,
         eval_returns=returns,
         shift=shift,
+        shift_optimizer=m.get("shift_optimizer") if isinstance(m.get("shift_optimizer"), dict) else None,
     )
 
 
