@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-
 import lightning as L
 import torch
-from torch.utils.data import DataLoader, IterableDataset
+from torch.utils.data import DataLoader
 
 from shiftnorm.data.batch import Batch
+from shiftnorm.data.fixed_batches import FixedBatches
+
+Batches = FixedBatches  # the name the tests import
 
 
 def random_batch(
@@ -26,15 +27,6 @@ def random_batch(
     )
 
 
-class Batches(IterableDataset):
-    def __init__(self, batches: list[Batch]) -> None:
-        super().__init__()
-        self.batches = batches
-
-    def __iter__(self) -> Iterator[Batch]:
-        yield from self.batches
-
-
 def fit_on(agent: L.LightningModule, batches: list[Batch]) -> L.Trainer:
     trainer = L.Trainer(
         max_epochs=1,
@@ -44,5 +36,5 @@ def fit_on(agent: L.LightningModule, batches: list[Batch]) -> L.Trainer:
         enable_model_summary=False,
         accelerator="cpu",
     )
-    trainer.fit(agent, DataLoader(Batches(batches), batch_size=None))
+    trainer.fit(agent, DataLoader(FixedBatches(batches), batch_size=None))
     return trainer

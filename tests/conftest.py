@@ -7,10 +7,9 @@ from pathlib import Path
 
 import mlflow
 import pytest
-from hydra import compose, initialize_config_dir
 from omegaconf import DictConfig
 
-from shiftnorm.train import CONF_DIR
+from shiftnorm.conf import compose_config  # the tests' modules import it from here
 
 # Tiny sizes, real components: 84x84 pixels kept, small networks, batches and budgets.
 TINY = [
@@ -25,11 +24,6 @@ TINY = [
     "num_eval_episodes=1",
     "log_every_frames=100",
 ]
-
-
-def compose_config(overrides: list[str] | None = None) -> DictConfig:
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        return compose(config_name="config", overrides=list(overrides or []))
 
 
 @pytest.fixture

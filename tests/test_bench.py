@@ -6,7 +6,9 @@ import json
 
 import pytest
 
-from shiftnorm import bench
+from shiftnorm.bench import cli, update
+from shiftnorm.bench.env import RENDER_SETTINGS
+from shiftnorm.bench.recording import record_steps
 
 TINY_ARGS = [
     "--agents=drqv2",
@@ -27,7 +29,7 @@ TINY_ARGS = [
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
     path = tmp_path_factory.mktemp("bench") / "bench.json"
-    bench.main([*TINY_ARGS, f"--json={path}"])
+    cli.main([*TINY_ARGS, f"--json={path}"])
     return json.loads(path.read_text())
 
 
@@ -48,7 +50,7 @@ def test_env_physics_and_every_render_setting_against_full_effects(report):
     env = report["env"]
     assert env["physics_frames_per_s"] > 0 and env["renderer"]
     rows = {r["setting"]: r for r in env["rows"]}
-    assert list(rows) == list(bench.RENDER_SETTINGS)
+    assert list(rows) == list(RENDER_SETTINGS)
     full = rows["full"]
     assert full["ratio"] == 1.0 and full["mean_abs_pixel_diff_vs_full"] == 0.0
     _ratios_hold(env["rows"], "env_frames_per_s", full["env_frames_per_s"])
@@ -101,16 +103,16 @@ def test_projection_is_labelled_and_follows_from_the_measured_figures(report):
 
 
 def test_a_failing_mode_is_reported_and_the_others_still_run(monkeypatch):
-    make_agent = bench._make_agent
+    make_agent = update.make_agent
 
     def fail_for_bf16(cfg, *args):  # noqa: ANN001, ANN202
         if cfg.trainer.precision == "bf16-mixed":
             raise RuntimeError("no bf16 here\nsecond line")
         return make_agent(cfg, *args)
 
-    monkeypatch.setattr(bench, "_make_agent", fail_for_bf16)
-    rec = bench.record_steps("cartpole_swingup", 30)
-    result = bench.bench_updates(rec, ["drqv2"], ["fp32", "bf16"], "cartpole_swingup", 4, 1)
+    monkeypatch.setattr(update, "make_agent", fail_for_bf16)
+    rec = record_steps("cartpole_swingup", 30)
+    result = update.bench_updates(rec, ["drqv2"], ["fp32", "bf16"], "cartpole_swingup", 4, 1)
     rows = {r["mode"]: r for r in result["rows"]}
     assert rows["bf16"]["status"] == "failed: RuntimeError: no bf16 here"
     assert rows["bf16"]["seconds_per_update"] is None and rows["bf16"]["ratio"] is None
@@ -119,4 +121,4 @@ def test_a_failing_mode_is_reported_and_the_others_still_run(monkeypatch):
 
 def test_unknown_mode_token_fails_before_measuring():
     with pytest.raises(ValueError, match="unknown mode token 'fp16'"):
-        bench.run(bench.parse_args(["--modes=fp32,fp16"]))
+        cli.run(cli.parse_args(["--modes=fp32,fp16"]))

@@ -252,9 +252,9 @@ def test_step_after_last_requires_reset():
 
 
 def test_render_effects_map_to_dm_control_flags():
-    assert RenderEffects().flag_overrides() == {} and RenderEffects().is_default
+    assert RenderEffects().flag_overrides() == {}
     cheap = RenderEffects(shadows=False, reflections=False, multisampling=False)
-    assert cheap.flag_overrides() == {"shadow": False, "reflection": False} and not cheap.is_default
+    assert cheap.flag_overrides() == {"shadow": False, "reflection": False}
     assert RenderEffects(skybox=False).flag_overrides() == {"skybox": False}
 
 

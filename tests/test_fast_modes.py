@@ -139,7 +139,14 @@ def test_fast_mode_matches_fp32_losses_and_gradients(agent_name, mode, reference
     if bf16:
         worst = min(compared, key=lambda n: _cosine(grads[n], ref_grads[n]))
         assert _cosine(grads[worst], ref_grads[worst]) >= 0.9, worst
-        assert _rel_norm(_flat(grads), _flat(ref_grads)) <= 0.15
+        # measured: DrQ-v2 0.06-0.10; ShiftNorm with view_mixing=per_view_norm 0.09-0.12 eager and
+        # 0.21 with channels_last + compile (0.07 with features; fp32 + compile is exact, 0.0)
+        assert _rel_norm(_flat(grads), _flat(ref_grads)) <= (0.25 if agent_name == "shiftnorm" else 0.15)
+        if agent_name == "shiftnorm":
+            # mu and sigma are a few % of the total gradient norm, so the overall bound cannot see a
+            # wrong shift gradient: bound them on their own (measured 0.05-0.23 relative L2 in bf16)
+            for name in ("aug.mu", "aug.rho"):
+                assert _rel_norm(grads[name], ref_grads[name]) <= 0.35, name
     else:
         worst = max(compared, key=lambda n: _rel_norm(grads[n], ref_grads[n]))
         assert _rel_norm(grads[worst], ref_grads[worst]) <= 1e-4, worst

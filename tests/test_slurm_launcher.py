@@ -8,23 +8,19 @@ from pathlib import Path
 
 import pytest
 import submitit
-from hydra import compose, initialize_config_dir
 from hydra.core.utils import JobReturn  # noqa: F401 - the plugin imports it; fails early if hydra changed
 from hydra_plugins.hydra_submitit_launcher.config import BaseQueueConf
 from hydra_plugins.hydra_submitit_launcher.submitit_launcher import SlurmLauncher
 from omegaconf import OmegaConf
 
+from shiftnorm.conf import compose_config
 from shiftnorm.config import validate
-from shiftnorm.train import CONF_DIR
 
 
 def _compose(tmp_path: Path, overrides: list[str]):
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        return compose(
-            config_name="config",
-            overrides=["hydra/launcher=slurm", f"hydra.sweep.dir={tmp_path}/sweep", *overrides],
-            return_hydra_config=True,
-        )
+    return compose_config(
+        ["hydra/launcher=slurm", f"hydra.sweep.dir={tmp_path}/sweep", *overrides], return_hydra_config=True
+    )
 
 
 def _render_sbatch(launcher_cfg, monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> str:

@@ -105,8 +105,6 @@ SCHEMA: dict[str, Any] = {
 MODEL_RULES: dict[str, Rule] = {
     "lr": POSITIVE_FLOAT,
     "aug_lr": POSITIVE_FLOAT,
-    "actor_lr": POSITIVE_FLOAT,
-    "critic_lr": POSITIVE_FLOAT,
     "alpha_lr": POSITIVE_FLOAT,
     "feature_dim": POSITIVE_INT,
     "hidden_dim": POSITIVE_INT,

@@ -12,3 +12,5 @@ PAPER_TASKS = (
     "reacher_easy",
     "walker_run",
 )
+
+PAPER_AGENTS = ("shiftnorm", "drqv2", "sac", "ddpg")  # Table 2

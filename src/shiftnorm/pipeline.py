@@ -30,11 +30,11 @@ import yaml
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
+from shiftnorm import grid
+from shiftnorm.conf import compose_config
+from shiftnorm.grid import PROFILE_KEYS, RESULTS_DIR, ProfileError, run_folder, run_name
 from shiftnorm.tracking import flatten, resolve_tracking_uri
 
-CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
-RESULTS_DIR = "results"  # the stages' outputs; runs/ holds ad-hoc shiftnorm-train runs
-PROFILE_KEYS = ("name", "agents", "tasks", "seeds", "train")
 SHIFT_SERIES = ("mu_x", "mu_y", "sigma_x", "sigma_y")  # logged as aug/<name> by agents with a learned shift
 
 log = logging.getLogger("shiftnorm")
@@ -44,20 +44,9 @@ class PipelineError(ValueError):
     """Bad params.yaml or arguments: one line that names the bad key or value."""
 
 
-def run_name(agent: str, task: str, seed: int) -> str:
-    return f"{agent}-{task}-s{seed}"
-
-
-def run_folder(runs_root: Path, profile: str, agent: str, task: str, seed: int) -> Path:
-    return runs_root / profile / run_name(agent, task, seed)
-
-
 def compose_params(overrides: list[str] | None = None) -> dict[str, Any]:
     """conf/pipeline.yaml composed as DVC composes it (resolved, no ``hydra`` node)."""
-    from hydra import compose, initialize_config_dir
-
-    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
-        cfg = compose("pipeline", overrides=overrides or [])
+    cfg = compose_config(overrides, config_name="pipeline")
     return OmegaConf.to_container(cfg, resolve=True)
 
 
@@ -67,41 +56,26 @@ def write_params(path: Path, overrides: list[str] | None = None) -> None:
 
 
 def load_profile(params_path: Path) -> dict[str, Any]:
-    if not params_path.is_file():
-        raise PipelineError(f"{params_path}: no such file (write it with `shiftnorm-pipeline params`)")
+    """params.yaml's profile as a mapping, checked by ``shiftnorm.grid``; PipelineError otherwise."""
     try:
-        params = yaml.safe_load(params_path.read_text()) or {}
-    except yaml.YAMLError as exc:
-        raise PipelineError(f"{params_path}: not valid YAML ({str(exc).splitlines()[0]})") from None
-    profile = params.get("profile")
-    if not isinstance(profile, dict):
-        raise PipelineError(f"{params_path}: key 'profile' is missing or not a mapping")
-    for key in PROFILE_KEYS:
-        if key not in profile:
+        return grid.load_profile(params_path).as_mapping()
+    except ProfileError as exc:
+        if exc.missing:  # whoever edits a profile by hand is told every key it needs
             raise PipelineError(
-                f"{params_path}: key 'profile.{key}' is missing; a profile has {PROFILE_KEYS}"
-            )
-    for key in ("agents", "tasks", "seeds"):
-        if not isinstance(profile[key], list) or not profile[key]:
-            raise PipelineError(
-                f"{params_path}: 'profile.{key}' must be a non-empty list, got {profile[key]!r}"
-            )
-    if not isinstance(profile["train"], dict):
-        raise PipelineError(f"{params_path}: 'profile.train' must be a mapping of training-config keys")
-    return profile
+                f"{params_path}: key '{exc.missing}' is missing; a profile has {PROFILE_KEYS}"
+            ) from None
+        raise PipelineError(str(exc)) from None
 
 
 def training_config(profile: dict[str, Any], agent: str, task: str, seed: int) -> DictConfig:
     """conf/config.yaml for this cell, with the profile's ``train`` values on top and fixed paths."""
-    from hydra import compose, initialize_config_dir
     from hydra.errors import HydraException
 
     for key, value, allowed in (("agent", agent, "agents"), ("task", task, "tasks"), ("seed", seed, "seeds")):
         if value not in profile[allowed]:
             raise PipelineError(f"--{key} {value!r} is not in profile.{allowed} {profile[allowed]}")
     try:
-        with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
-            cfg = compose("config", overrides=[f"agent={agent}", f"task={task}", f"seed={seed}"])
+        cfg = compose_config([f"agent={agent}", f"task={task}", f"seed={seed}"])
     except HydraException as exc:
         raise PipelineError(f"cannot compose agent={agent} task={task}: {str(exc).splitlines()[0]}") from None
     name = profile["name"]

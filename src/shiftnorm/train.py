@@ -18,6 +18,7 @@ from typing import Any
 import hydra
 import lightning as L
 import torch
+from lightning.pytorch.loggers import MLFlowLogger
 from omegaconf import DictConfig, OmegaConf
 
 from shiftnorm.agents.execution import apply_execution
@@ -29,6 +30,7 @@ from shiftnorm.checkpoint import (
     resolve_resume,
     write_status,
 )
+from shiftnorm.conf import CONF_DIR
 from shiftnorm.config import ConfigError, validate
 from shiftnorm.data.stream import OnlineStream
 from shiftnorm.envs.dmc import DMCPixels, RenderEffects
@@ -38,7 +40,6 @@ from shiftnorm.replay.sampler import NStepSampler
 from shiftnorm.replay.storage import FrameRingStorage
 from shiftnorm.tracking import check_tracking_server, flatten, log_config, make_logger, resolve_tracking_uri
 
-CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 EVAL_SEED_OFFSET = 100_000  # the eval env gets its own episodes: seed + offset
 # Keys a resumed run may change; every other value must equal the checkpoint's.
 RESUME_MAY_CHANGE = (
@@ -191,17 +192,9 @@ class _ReclaimSignals(L.Callback):
 def train(cfg: DictConfig, run_dir: Path, launch_dir: Path, resume_from: Path | None = None) -> Outcome:
     """Fit one run (new, or continued from ``resume_from``) and record how it ended."""
     saved = load_checkpoint_meta(resume_from) if resume_from is not None else None
-    run_dir.mkdir(parents=True, exist_ok=True)
-    file_log = logging.FileHandler(run_dir / "train.log")
-    file_log.setFormatter(logging.Formatter("[%(asctime)s][%(name)s][%(levelname)s] - %(message)s"))
-    logging.getLogger().addHandler(file_log)
-    logger = make_logger(cfg, launch_dir, run_id=saved["run_id"] if saved else None)
+    file_log = _log_to_file(run_dir)
+    logger = _open_mlflow_run(cfg, run_dir, launch_dir, saved, resume_from)
     run_id = logger.run_id
-    if saved:
-        logger.experiment.update_run(run_id, status="RUNNING")
-        log.info("resuming MLflow run %s from %s (frame %d)", run_id, resume_from, saved["frames"])
-    else:
-        log_config(logger, cfg, run_dir)
     ckpt_dir = launch_dir / cfg.checkpoint.dir / run_id
     stop = threading.Event()
     agent, stream = build(cfg, archive=ReplayArchive(ckpt_dir / "replay"), stop=stop)
@@ -209,47 +202,13 @@ def train(cfg: DictConfig, run_dir: Path, launch_dir: Path, resume_from: Path | 
         ckpt_dir, stream, cfg.checkpoint.every_frames, cfg.checkpoint.keep_last, run_id, stop, _flat(cfg)
     )
     signals = _StopOnSignal(stop)
-    trainer = L.Trainer(
-        max_epochs=1,  # one epoch that the stream ends at num_train_frames
-        accelerator=cfg.trainer.accelerator,
-        devices=1,
-        precision=cfg.trainer.precision,
-        logger=logger,
-        callbacks=[FrameProgressBar(cfg.task.num_train_frames), checkpointer, _ReclaimSignals(signals)],
-        enable_checkpointing=False,
-        enable_model_summary=False,
-        default_root_dir=str(run_dir),
-    )
+    trainer = _make_trainer(cfg, run_dir, logger, [checkpointer, _ReclaimSignals(signals)])
     if not saved:
         log.info(
             "collecting %d seed frames (and the frame-0 evaluation) before the first update",
             cfg.agent.loop.num_seed_frames,
         )
-    status, exit_code, error = "FINISHED", 0, None
-    with signals:
-        try:
-            # our own checkpoints hold RNG and numpy states, so they are not weights-only files
-            ckpt_path = str(resume_from) if resume_from else None
-            trainer.fit(agent, StreamLoader(stream), ckpt_path=ckpt_path, weights_only=False)
-        except NonFiniteLossError as exc:
-            status, exit_code, error = "FAILED", 1, exc
-            logger.experiment.set_tag(run_id, "failed_at_frame", str(exc.frame))
-            logger.experiment.set_tag(run_id, "non_finite", f"{exc.key}={exc.value}")
-        except (SystemExit, KeyboardInterrupt) as exc:
-            log.warning("training interrupted: %r", exc)
-            if not stop.is_set():
-                status, exit_code, error = "FAILED", 1, exc
-            # else: Lightning ends a fit after SIGTERM with SystemExit; our stop is handled below
-        except Exception as exc:  # noqa: BLE001 - recorded in MLflow, then re-raised
-            status, exit_code, error = "FAILED", 1, exc
-            logger.experiment.set_tag(run_id, "error", f"{exc.__class__.__name__}: {exc}"[:5000])
-            logger.experiment.set_terminated(run_id, "FAILED")
-            write_status(ckpt_dir, "FAILED", repr(exc))
-            raise
-    if stop.is_set() and status != "FAILED":
-        status, exit_code = "KILLED", 128 + (signals.signum or signal.SIGTERM)
-    if error is not None and status == "FAILED":
-        logger.experiment.set_tag(run_id, "error", f"{error.__class__.__name__}: {error}"[:5000])
+    status, exit_code, error = _fit(trainer, agent, stream, resume_from, signals, logger, ckpt_dir)
     if status == "FINISHED":
         final = ckpt_dir / "final.ckpt"
         trainer.save_checkpoint(final)
@@ -262,6 +221,82 @@ def train(cfg: DictConfig, run_dir: Path, launch_dir: Path, resume_from: Path | 
     logging.getLogger().removeHandler(file_log)
     file_log.close()
     return Outcome(status, run_id, agent, stream.frames, exit_code)
+
+
+def _log_to_file(run_dir: Path) -> logging.FileHandler:
+    """This run's log lines also go to run_dir/train.log (until train() removes the handler)."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    file_log = logging.FileHandler(run_dir / "train.log")
+    file_log.setFormatter(logging.Formatter("[%(asctime)s][%(name)s][%(levelname)s] - %(message)s"))
+    logging.getLogger().addHandler(file_log)
+    return file_log
+
+
+def _open_mlflow_run(
+    cfg: DictConfig, run_dir: Path, launch_dir: Path, saved: dict | None, resume_from: Path | None
+) -> MLFlowLogger:
+    """A new MLflow run with the config logged, or the checkpoint's run set RUNNING again."""
+    logger = make_logger(cfg, launch_dir, run_id=saved["run_id"] if saved else None)
+    if saved:
+        logger.experiment.update_run(logger.run_id, status="RUNNING")
+        log.info("resuming MLflow run %s from %s (frame %d)", logger.run_id, resume_from, saved["frames"])
+    else:
+        log_config(logger, cfg, run_dir)
+    return logger
+
+
+def _make_trainer(cfg: DictConfig, run_dir: Path, logger: MLFlowLogger, callbacks: list) -> L.Trainer:
+    return L.Trainer(
+        max_epochs=1,  # one epoch that the stream ends at num_train_frames
+        accelerator=cfg.trainer.accelerator,
+        devices=1,
+        precision=cfg.trainer.precision,
+        logger=logger,
+        callbacks=[FrameProgressBar(cfg.task.num_train_frames), *callbacks],
+        enable_checkpointing=False,
+        enable_model_summary=False,
+        default_root_dir=str(run_dir),
+    )
+
+
+def _fit(
+    trainer: L.Trainer,
+    agent: OnlineAgent,
+    stream: OnlineStream,
+    resume_from: Path | None,
+    signals: _StopOnSignal,
+    logger: MLFlowLogger,
+    ckpt_dir: Path,
+) -> tuple[str, int, BaseException | None]:
+    """Run the fit and map how it ended to (MLflow status, exit code, error): FINISHED; FAILED on a
+    non-finite loss, an interruption or an exception (re-raised); KILLED after a stop signal."""
+    run_id = logger.run_id
+    status, exit_code, error = "FINISHED", 0, None
+    with signals:
+        try:
+            # our own checkpoints hold RNG and numpy states, so they are not weights-only files
+            ckpt_path = str(resume_from) if resume_from else None
+            trainer.fit(agent, StreamLoader(stream), ckpt_path=ckpt_path, weights_only=False)
+        except NonFiniteLossError as exc:
+            status, exit_code, error = "FAILED", 1, exc
+            logger.experiment.set_tag(run_id, "failed_at_frame", str(exc.frame))
+            logger.experiment.set_tag(run_id, "non_finite", f"{exc.key}={exc.value}")
+        except (SystemExit, KeyboardInterrupt) as exc:
+            log.warning("training interrupted: %r", exc)
+            if not signals.stop.is_set():
+                status, exit_code, error = "FAILED", 1, exc
+            # else: Lightning ends a fit after SIGTERM with SystemExit; our stop is handled below
+        except Exception as exc:  # noqa: BLE001 - recorded in MLflow, then re-raised
+            status, exit_code, error = "FAILED", 1, exc
+            logger.experiment.set_tag(run_id, "error", f"{exc.__class__.__name__}: {exc}"[:5000])
+            logger.experiment.set_terminated(run_id, "FAILED")
+            write_status(ckpt_dir, "FAILED", repr(exc))
+            raise
+    if signals.stop.is_set() and status != "FAILED":
+        status, exit_code = "KILLED", 128 + (signals.signum or signal.SIGTERM)
+    if error is not None and status == "FAILED":
+        logger.experiment.set_tag(run_id, "error", f"{error.__class__.__name__}: {error}"[:5000])
+    return status, exit_code, error
 
 
 def _fail(message: str) -> None:

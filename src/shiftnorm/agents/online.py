@@ -118,7 +118,6 @@ class OnlineAgent(L.LightningModule):
             self._counts[key] += 1
         self._sums["perf/fps"] += self.fps
         self._counts["perf/fps"] += 1
-        self._last_record_frame = frame
         if frame >= self._next_log_frame:
             self.flush_metrics(frame)
             while self._next_log_frame <= frame:

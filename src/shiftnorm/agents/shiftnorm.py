@@ -35,6 +35,7 @@ from torch import nn
 from shiftnorm.agents.drqv2 import DrQV2
 from shiftnorm.agents.online import evaluation_mode, soft_update
 from shiftnorm.aug.learnable_shift import LearnableShift
+from shiftnorm.data.batch import Batch
 from shiftnorm.nets.actor_critic import BatchNormTrunk, mlp
 from shiftnorm.nets.encoder import BatchNormConvEncoder
 
@@ -149,18 +150,18 @@ class ShiftNorm(DrQV2):
             raise ValueError(f"num_views must be >= 1, got {num_views}")
         self._shift_init = (mu_init, sigma_init)
         self.view_mixing = view_mixing  # read by make_trunk, inside DrQ-v2's constructor
-        super().__init__(
-            obs_shape,
-            action_shape,
-            lr,
-            feature_dim,
-            hidden_dim,
-            critic_target_tau,
-            stddev_schedule,
-            stddev_clip,
-            num_expl_steps,
-            shift_pad,
-            log_every_frames,
+        super().__init__(  # by keyword: a parameter added to DrQ-v2 cannot shift these silently
+            obs_shape=obs_shape,
+            action_shape=action_shape,
+            lr=lr,
+            feature_dim=feature_dim,
+            hidden_dim=hidden_dim,
+            critic_target_tau=critic_target_tau,
+            stddev_schedule=stddev_schedule,
+            stddev_clip=stddev_clip,
+            num_expl_steps=num_expl_steps,
+            shift_pad=shift_pad,
+            log_every_frames=log_every_frames,
         )
         self.save_hyperparameters(logger=False)
         self.aug_lr = aug_lr
@@ -244,17 +245,34 @@ class ShiftNorm(DrQV2):
             return self.momentum_projector(self.momentum_trunk(self.momentum_encoder(obs)))
 
     def training_step(self, dataloader_iter: Iterator) -> None:
+        """One update, as Algorithm 2: UpdateCritic (lines 17-29, with the shift), then UpdateActor."""
         batch = self.next_batch(dataloader_iter)
-        encoder_opt, critic_opt, aug_opt, actor_opt = self.optimizers()
         stddev = self.stddev_schedule(batch.env_steps)
-        obs, next_obs = batch.obs.float(), batch.next_obs.float()
+        self.set_target_bn_modes()
+        h, losses, critic_info = self.shift_objective_eq10(batch, stddev)
+        grad_mu, grad_sigma = self.descend_eq10(losses)
+        if self.use_similarity_eq8:  # line 29
+            momentum_update(self.momentum_encoder, self.encoder, self.momentum_tau)
+            momentum_update(self.momentum_trunk, self.critic.trunk, self.momentum_tau)
+            momentum_update(self.momentum_projector, self.projector, self.momentum_tau)
+        actor_loss = self.update_actor(h.detach(), stddev)  # lines 31-37, exactly as DrQ-v2
+        soft_update(self.critic_target, self.critic, self.critic_target_tau)  # line 28
+        self.record_update(batch, losses, actor_loss, stddev, grad_mu, grad_sigma, critic_info)
+
+    def set_target_bn_modes(self) -> None:
+        """Target and momentum networks follow ``update_bn_mode`` (batch or running statistics)."""
         target_nets = [self.critic_target] + (
             [self.momentum_encoder, self.momentum_trunk] if self.use_similarity_eq8 else []
         )
         for net in target_nets:
             net.train(self.update_bn_mode == "train")
 
-        # Eq. 7 on the mixed shifted views x'_t, x'_{t+n}; Eq. 9 reads the same forward's statistics.
+    def shift_objective_eq10(
+        self, batch: Batch, stddev: float
+    ) -> tuple[torch.Tensor, dict[str, torch.Tensor | None], dict]:
+        """Lines 17-23: Eq. 7 on the mixed shifted views x'_t, x'_{t+n}, Eq. 8 against the momentum
+        networks on x_t, Eq. 9 from the same forward's statistics; returns every view's features."""
+        obs, next_obs = batch.obs.float(), batch.next_obs.float()
         h, stats = self.encode_views(obs, with_stats=self.use_batchstats_eq9)
         with torch.no_grad():
             if self.update_bn_mode == "train":
@@ -272,44 +290,59 @@ class ShiftNorm(DrQV2):
             loss_eq8 = similarity_loss_eq8(online, self.similarity_target(obs))
         loss_eq9 = self.batchstats_eq9(obs, stats) if self.use_batchstats_eq9 else None
         loss_eq10 = total_objective_eq10(loss_eq7, loss_eq9, loss_eq8, self.alpha, self.lam)
+        losses = {"eq7": loss_eq7, "eq8": loss_eq8, "eq9": loss_eq9, "eq10": loss_eq10}
+        return h, losses, critic_info
 
+    def descend_eq10(self, losses: dict[str, torch.Tensor | None]) -> tuple[torch.Tensor, torch.Tensor]:
+        """Lines 24-27: mu, sigma, the encoder and the critic (+ projector) step on Eq. 10's gradient,
+        except that R_omega (Eq. 9) reaches only mu, sigma unless ``batchstats_grad_to_encoder``.
+        Returns the norms of the gradients that reached mu and sigma."""
+        encoder_opt, critic_opt, aug_opt, _ = self.optimizers()
         encoder_opt.zero_grad(set_to_none=True)
         critic_opt.zero_grad(set_to_none=True)
         aug_opt.zero_grad(set_to_none=True)
-        if loss_eq9 is not None and not self.batchstats_grad_to_encoder:
-            # R_omega: the regularizer moves only the shift; the rest of Eq. 10 moves everything.
+        if losses["eq9"] is not None and not self.batchstats_grad_to_encoder:
             aug_params = list(self.aug.parameters())
             grads_eq9 = torch.autograd.grad(
-                self.alpha * loss_eq9, aug_params, retain_graph=True, allow_unused=True
+                self.alpha * losses["eq9"], aug_params, retain_graph=True, allow_unused=True
             )
-            self.manual_backward(total_objective_eq10(loss_eq7, None, loss_eq8, self.alpha, self.lam))
+            without_eq9 = total_objective_eq10(losses["eq7"], None, losses["eq8"], self.alpha, self.lam)
+            self.manual_backward(without_eq9)
             for p, g in zip(aug_params, grads_eq9, strict=True):
                 if g is not None:
                     p.grad = g if p.grad is None else p.grad + g
         else:
-            self.manual_backward(loss_eq10)
+            self.manual_backward(losses["eq10"])
         grad_mu, grad_sigma = self.shift_gradients()
         critic_opt.step()
         encoder_opt.step()
         aug_opt.step()
-        if self.use_similarity_eq8:
-            momentum_update(self.momentum_encoder, self.encoder, self.momentum_tau)
-            momentum_update(self.momentum_trunk, self.critic.trunk, self.momentum_tau)
-            momentum_update(self.momentum_projector, self.projector, self.momentum_tau)
+        return grad_mu, grad_sigma
 
-        # actor on detached features, exactly as DrQ-v2 (Algorithm 2, UpdateActor)
-        actor_loss = self.actor_loss(h.detach(), stddev)
+    def update_actor(self, h: torch.Tensor, stddev: float) -> torch.Tensor:
+        """UpdateActor on detached features (the encoder learns from the critic only)."""
+        actor_opt = self.optimizers()[3]
+        actor_loss = self.actor_loss(h, stddev)
         actor_opt.zero_grad(set_to_none=True)
         self.manual_backward(actor_loss)
         actor_opt.step()
+        return actor_loss
 
-        soft_update(self.critic_target, self.critic, self.critic_target_tau)
-
+    def record_update(
+        self,
+        batch: Batch,
+        losses: dict[str, torch.Tensor | None],
+        actor_loss: torch.Tensor,
+        stddev: float,
+        grad_mu: torch.Tensor,
+        grad_sigma: torch.Tensor,
+        critic_info: dict,
+    ) -> None:
         mu, sigma = self.aug.mu.detach(), self.aug.sigma.detach()
         metrics = {
-            "train/critic_loss": loss_eq7.detach(),
-            "train/loss_critic_eq7": loss_eq7.detach(),
-            "train/loss_total_eq10": loss_eq10.detach(),
+            "train/critic_loss": losses["eq7"].detach(),
+            "train/loss_critic_eq7": losses["eq7"].detach(),
+            "train/loss_total_eq10": losses["eq10"].detach(),
             "train/actor_loss": actor_loss.detach(),
             "train/batch_reward": batch.reward.mean(),
             "train/stddev": stddev,
@@ -324,10 +357,10 @@ class ShiftNorm(DrQV2):
             "aug/grad_norm_sigma": grad_sigma,
             **critic_info,
         }
-        if loss_eq8 is not None:
-            metrics["train/loss_similarity_eq8"] = loss_eq8.detach()
-        if loss_eq9 is not None:
-            metrics["train/loss_batchstats_eq9"] = loss_eq9.detach()
+        if losses["eq8"] is not None:
+            metrics["train/loss_similarity_eq8"] = losses["eq8"].detach()
+        if losses["eq9"] is not None:
+            metrics["train/loss_batchstats_eq9"] = losses["eq9"].detach()
         self.record(metrics, batch.frames)
 
     def shift_gradients(self) -> tuple[torch.Tensor, torch.Tensor]:

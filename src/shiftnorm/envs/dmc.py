@@ -38,10 +38,6 @@ class RenderEffects:
     skybox: bool = True
     multisampling: bool = True  # offscreen anti-aliasing: model.vis.quality.offsamples (0 when off)
 
-    @property
-    def is_default(self) -> bool:
-        return self == RenderEffects()
-
     def flag_overrides(self) -> dict[str, bool]:
         """dm_control's ``render_flag_overrides`` for the effects switched off (empty by default)."""
         flags = {"shadow": self.shadows, "reflection": self.reflections, "skybox": self.skybox}

@@ -42,11 +42,6 @@ class ReplayArchive:
                 found.append((int(match.group(1)), int(match.group(2)), path))
         return sorted(found)
 
-    def persisted_end(self) -> int:
-        """Positions below this are already on disk (contiguously from some start)."""
-        segs = self.segments()
-        return segs[-1][1] if segs else 0
-
     def write(self, storage: FrameRingStorage, start: int) -> Path | None:
         """Persist positions [max(start, oldest), num_added) as one segment; returns its path."""
         start = max(start, storage.oldest)

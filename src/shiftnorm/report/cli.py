@@ -12,6 +12,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+from shiftnorm.grid import RESULTS_DIR
 from shiftnorm.report import ReportError
 from shiftnorm.report.exports import run_counts, summary, write_curves_csv, write_summary_json
 from shiftnorm.report.figures import ABLATION_LABELS, ABLATION_VARIANTS, curves_figure, shift_figure
@@ -20,7 +21,8 @@ from shiftnorm.report.page import render_page
 from shiftnorm.report.params import Profile, load_profile
 from shiftnorm.report.runs import COMPLETE, Run, collect_runs
 from shiftnorm.report.stats import BOOTSTRAP_REPS
-from shiftnorm.report.table import build_cells, write_table2
+from shiftnorm.report.table import build_cells, compute_table2
+from shiftnorm.report.table_render import write_table2
 
 FIGURES = "figures"  # the PNGs' subfolder of --out
 MAX_LISTED = 20  # partial/missing runs printed; the page lists them all
@@ -46,7 +48,8 @@ def build_report(params: Path, runs_root: Path, out: Path, reps: int = BOOTSTRAP
         raise ReportError(f"{out}: cannot create the output folder ({exc.strerror})") from None
     cells = build_cells(profile, runs)
     iqm_rows = compute_iqm(profile, cells, reps=reps)
-    files = list(write_table2(out, profile, runs, cells))
+    table = compute_table2(profile, runs, cells)
+    files = list(write_table2(out, table))
     write_iqm_csv(out / "iqm.csv", iqm_rows)
     write_curves_csv(out / "curves.csv", runs)
     write_summary_json(out / "summary.json", summary(profile, runs, cells, iqm_rows))
@@ -81,7 +84,7 @@ def build_report(params: Path, runs_root: Path, out: Path, reps: int = BOOTSTRAP
     page = render_page(
         profile,
         runs,
-        cells,
+        table,
         iqm_rows,
         params,
         runs_root / profile.name,
@@ -120,7 +123,7 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="shiftnorm-report", description=__doc__.splitlines()[0])
     parser.add_argument("--params", type=Path, default=Path("params.yaml"), help="composed pipeline config")
     parser.add_argument(
-        "--runs", type=Path, default=Path("results"), help="results root (holds <profile>/<run>/)"
+        "--runs", type=Path, default=Path(RESULTS_DIR), help="results root (holds <profile>/<run>/)"
     )
     parser.add_argument("--out", type=Path, default=Path("report"), help="output folder")
     parser.add_argument(

@@ -8,8 +8,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from shiftnorm.grid import Profile
 from shiftnorm.report.iqm import IQMRow
-from shiftnorm.report.params import Profile
 from shiftnorm.report.runs import COMPLETE, MISSING, PARTIAL, Run
 from shiftnorm.report.stats import STD_NAME
 from shiftnorm.report.table import Cell

@@ -5,14 +5,15 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
+from shiftnorm.grid import Profile
 from shiftnorm.report.budgets import fmt_frames
 from shiftnorm.report.exports import run_counts
 from shiftnorm.report.figures import ABLATION_LABELS, ABLATION_VARIANTS, shift_drift_note
 from shiftnorm.report.iqm import IQMRow, iqm_markdown
-from shiftnorm.report.params import Profile
 from shiftnorm.report.runs import COMPLETE, MISSING, SHIFT_AGENTS, Run
 from shiftnorm.report.stats import BOOTSTRAP_SEED, DMC_MAX_RETURN, STD_NAME
-from shiftnorm.report.table import Cell, table2_markdown
+from shiftnorm.report.table import Table2
+from shiftnorm.report.table_render import table2_markdown
 
 
 def _run_row(r: Run) -> str:
@@ -30,7 +31,7 @@ def _run_row(r: Run) -> str:
 def render_page(
     profile: Profile,
     runs: Sequence[Run],
-    cells: dict[tuple[str, str, str], Cell],
+    table: Table2,
     iqm_rows: Sequence[IQMRow],
     params_path: Path,
     runs_dir: Path,
@@ -59,7 +60,7 @@ def render_page(
         "",
         "## Table 2",
         "",
-        table2_markdown(profile, runs, cells),
+        table2_markdown(table),
         "## IQM with 95% stratified-bootstrap CIs",
         "",
         "rliable's protocol (Agarwal et al., 2021), implemented with numpy/scipy (rliable's dependency",

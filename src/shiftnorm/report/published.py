@@ -14,10 +14,9 @@ from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 
-from shiftnorm.paper import PAPER_TASKS  # noqa: F401 - re-exported for the report's modules
+from shiftnorm.paper import PAPER_AGENTS, PAPER_TASKS  # noqa: F401 - re-exported for the report's modules
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
-PAPER_AGENTS = ("shiftnorm", "drqv2", "sac", "ddpg")
 # Table 3: action repeat 2, hopper_hop 4; converts the paper's steps to frames on DrQ-v2's curves.
 PAPER_DEFAULT_ACTION_REPEAT = 2
 PAPER_ACTION_REPEAT = {"hopper_hop": 4}  # the tasks that leave the default

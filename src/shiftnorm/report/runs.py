@@ -17,18 +17,14 @@ from typing import Any
 
 import numpy as np
 
+from shiftnorm.grid import Profile, run_folder, run_name
 from shiftnorm.report import ReportError
-from shiftnorm.report.params import Profile
 
 COMPLETE, PARTIAL, MISSING = "complete", "partial", "missing"
 STATUSES = ("FINISHED", "FAILED", "KILLED")
 EVAL_COLUMNS = ("frame", "env_step", "episode_reward")
 SHIFT_COLUMNS = ("frame", "mu_x", "mu_y", "sigma_x", "sigma_y")
 SHIFT_AGENTS = frozenset({"shiftnorm", "shiftnorm_critic", "shiftnorm_xstats", "shiftnorm_hdist"})
-
-
-def run_name(agent: str, task: str, seed: int) -> str:
-    return f"{agent}-{task}-s{seed}"
 
 
 def _empty() -> np.ndarray:
@@ -178,9 +174,8 @@ def collect_runs(profile: Profile, runs_root: Path) -> list[Run]:
     (stale folders of an older, bigger grid may lie there)."""
     if not runs_root.is_dir():
         raise ReportError(f"{runs_root}: runs root is not a directory")
-    folder = runs_root / profile.name
     return [
-        load_run(folder / run_name(a, t, s), a, t, s)
+        load_run(run_folder(runs_root, profile.name, a, t, s), a, t, s)
         for a in profile.agents
         for t in profile.tasks
         for s in profile.seeds

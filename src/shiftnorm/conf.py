@@ -1,0 +1,30 @@
+"""Where the Hydra configs live and how code outside ``shiftnorm-train`` composes them.
+
+Light to import (hydra is imported only when composing), so the pipeline, the benchmark and the
+tests can share one path and one compose call instead of each building their own.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from omegaconf import DictConfig
+
+CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
+
+
+def compose_config(
+    overrides: list[str] | None = None, config_name: str = "config", return_hydra_config: bool = False
+) -> DictConfig:
+    """``conf/<config_name>.yaml`` composed with ``overrides``, as ``shiftnorm-train`` composes it.
+
+    ``return_hydra_config`` keeps the ``hydra`` node (launcher, sweep dir), which a plain compose drops.
+    """
+    from hydra import compose, initialize_config_dir
+
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose(
+            config_name=config_name, overrides=list(overrides or []), return_hydra_config=return_hydra_config
+        )
