@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import mlflow
@@ -39,10 +38,7 @@ def in_tmp(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     return tmp_path
 
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-
-
-def tiny_run(launch: Path, overrides: list[str]):  # noqa: ANN201
+def tiny_run(launch: Path, overrides: list[str]):
     """One real tiny training run launched in ``launch``: (cfg, Outcome, MLflow client of its store)."""
     from shiftnorm.train import train
 

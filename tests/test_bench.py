@@ -105,7 +105,7 @@ def test_projection_is_labelled_and_follows_from_the_measured_figures(report):
 def test_a_failing_mode_is_reported_and_the_others_still_run(monkeypatch):
     make_agent = update.make_agent
 
-    def fail_for_bf16(cfg, *args):  # noqa: ANN001, ANN202
+    def fail_for_bf16(cfg, *args):
         if cfg.trainer.precision == "bf16-mixed":
             raise RuntimeError("no bf16 here\nsecond line")
         return make_agent(cfg, *args)

@@ -1,4 +1,5 @@
-"""Static checks of the Docker files (no Docker needed): what scripts/docker_smoke.sh relies on."""
+"""Static checks of the Docker files (no Docker needed): what scripts/docker_smoke.sh and its steps in
+scripts/docker/ rely on."""
 
 from __future__ import annotations
 
@@ -84,9 +85,39 @@ def test_entrypoint_dispatch(tmp_path):
     assert run_entrypoint(tmp_path, "echo", "hello") == "hello"
 
 
-def test_smoke_script_parses():
-    script = ROOT / "scripts" / "docker_smoke.sh"
-    subprocess.run(["bash", "-n", str(script)], check=True)
-    text = script.read_text()
-    assert "SKIP=77" in text
-    assert "eval/episode_reward" in text and "FINISHED" in text
+SCRIPTS = ROOT / "scripts"
+STEPS = sorted((SCRIPTS / "docker").glob("*.sh"))
+
+
+def test_smoke_scripts_parse_and_are_strict():
+    assert STEPS, "no scripts in scripts/docker/"
+    for script in [SCRIPTS / "docker_smoke.sh", *STEPS]:
+        subprocess.run(["bash", "-n", str(script)], check=True)
+        lines = script.read_text().splitlines()
+        assert lines[1].startswith("# ") or lines[0].startswith("# "), f"{script.name}: no header comment"
+        assert "set -euo pipefail" in lines, f"{script.name}: no set -euo pipefail"
+
+
+def test_smoke_orchestrator_runs_every_step():
+    # docker_smoke.sh is the short orchestrator CI calls; each step is its own script (lib.sh is
+    # sourced by all of them, stop_dockerd.sh runs from the EXIT trap).
+    text = (SCRIPTS / "docker_smoke.sh").read_text()
+    for step in STEPS:
+        assert step.name in text, f"docker_smoke.sh does not run {step.name}"
+        if step.name != "lib.sh":
+            assert os.access(step, os.X_OK), f"{step.name} is not executable"
+    assert "trap cleanup EXIT" in text and "stop_dockerd.sh" in text.split("cleanup() {", 1)[1]
+    assert "SKIP=77" in (SCRIPTS / "docker" / "lib.sh").read_text()  # the skipped exit status
+
+
+def test_smoke_host_checks_use_the_mlflow_client():
+    # The host-side checks are a pytest file run by the orchestrator, through MlflowClient (no SQL
+    # on MLflow's tables); `make test` collects it and skips it.
+    text = (SCRIPTS / "docker_smoke.sh").read_text()
+    assert "-m pytest -m docker" in text and "tests/test_docker_smoke_outputs.py" in text
+    checks = (ROOT / "tests" / "test_docker_smoke_outputs.py").read_text()
+    assert "MlflowClient" in checks and "pytest.mark.docker" in checks
+    assert "eval/episode_reward" in checks and "FINISHED" in checks and "git_commit" in checks
+    for script in [SCRIPTS / "docker_smoke.sh", *STEPS]:
+        assert "sqlite3" not in script.read_text(), script.name
+    assert "docker:" in (ROOT / "pyproject.toml").read_text()  # the marker is registered

@@ -53,7 +53,7 @@ def _one_update(agent_name: str, precision: str, channels_last: bool, compile: b
     names = {p: n for n, p in agent.named_parameters()}
     grads: dict[str, torch.Tensor] = {}
 
-    def record_grads(opt: torch.optim.Optimizer, args, kwargs) -> None:  # noqa: ANN001
+    def record_grads(opt: torch.optim.Optimizer, args, kwargs) -> None:
         for group in opt.param_groups:
             for p in group["params"]:
                 if p.grad is not None:
@@ -61,7 +61,7 @@ def _one_update(agent_name: str, precision: str, channels_last: bool, compile: b
 
     make_optimizers = agent.configure_optimizers
 
-    def configure_optimizers():  # noqa: ANN202
+    def configure_optimizers():
         optimizers = make_optimizers()
         for opt in optimizers:
             opt.register_step_pre_hook(record_grads)
@@ -72,7 +72,7 @@ def _one_update(agent_name: str, precision: str, channels_last: bool, compile: b
     assert first_conv.weight.is_contiguous(memory_format=torch.channels_last) == channels_last
     seen: dict[str, torch.Tensor] = {}
 
-    def keep_first_output(module, inputs, out) -> None:  # noqa: ANN001 - returns None: output unchanged
+    def keep_first_output(module, inputs, out) -> None:  # returns None: output unchanged
         seen.setdefault("out", out.detach())
 
     first_conv.register_forward_hook(keep_first_output)

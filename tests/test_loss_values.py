@@ -61,7 +61,7 @@ def regressions(monkeypatch: pytest.MonkeyPatch) -> list[tuple[torch.Tensor, tor
     seen: list[tuple[torch.Tensor, torch.Tensor]] = []
     original = F.mse_loss
 
-    def recording(input, target, *args, **kwargs):  # noqa: A002 (F.mse_loss's own argument name)
+    def recording(input, target, *args, **kwargs):  # F.mse_loss's own argument name
         seen.append((input.detach().clone(), target.detach().clone()))
         return original(input, target, *args, **kwargs)
 

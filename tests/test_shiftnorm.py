@@ -320,7 +320,7 @@ def test_sgd_shift_optimizer_takes_the_plain_step_and_drift_is_logged():
     torch.testing.assert_close(agent.aug.rho.detach(), rho0 - 0.5 * grad_rho)
     logged = agent._last_logged
     mu_init, sigma_init = agent.hparams.mu_init, agent.hparams.sigma_init
-    assert logged["aug/mu_drift"] == pytest.approx(float((agent.aug.mu - mu_init).norm()), rel=1e-5)
+    assert logged["aug/mu_drift"] == pytest.approx(float((agent.aug.mu.detach() - mu_init).norm()), rel=1e-5)
     sigma = F.softplus(agent.aug.rho.detach())
     assert logged["aug/sigma_drift"] == pytest.approx(float((sigma - sigma_init).norm()), rel=1e-5)
     adam = _agent(overrides=["agent.model.aug_optimizer=adam"])

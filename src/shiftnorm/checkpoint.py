@@ -99,7 +99,7 @@ def load_checkpoint_meta(path: Path) -> dict[str, Any]:
     """The parts of a checkpoint needed before building anything; raises ValueError if unreadable."""
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as exc:  # noqa: BLE001 - any unreadable file is reported the same way
+    except Exception as exc:  # any unreadable file is reported the same way
         raise ValueError(f"resume: {path} is not a readable checkpoint ({exc.__class__.__name__})") from None
     if not isinstance(ckpt, dict) or "callbacks" not in ckpt or "state_dict" not in ckpt:
         raise ValueError(f"resume: {path} is not a shiftnorm training checkpoint")

@@ -249,7 +249,7 @@ def validate(cfg: DictConfig) -> None:
     errors: list[str] = []
     try:
         container = OmegaConf.to_container(cfg, resolve=True)
-    except Exception as exc:  # noqa: BLE001 - an interpolation that cannot resolve
+    except Exception as exc:  # an interpolation that cannot resolve
         raise ConfigError(
             [f"config: cannot resolve ({exc.__class__.__name__}: {exc})".splitlines()[0]]
         ) from None

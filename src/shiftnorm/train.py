@@ -286,7 +286,7 @@ def _fit(
             if not signals.stop.is_set():
                 status, exit_code, error = "FAILED", 1, exc
             # else: Lightning ends a fit after SIGTERM with SystemExit; our stop is handled below
-        except Exception as exc:  # noqa: BLE001 - recorded in MLflow, then re-raised
+        except Exception as exc:  # recorded in MLflow, then re-raised
             status, exit_code, error = "FAILED", 1, exc
             logger.experiment.set_tag(run_id, "error", f"{exc.__class__.__name__}: {exc}"[:5000])
             logger.experiment.set_terminated(run_id, "FAILED")

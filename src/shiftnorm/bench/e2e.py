@@ -95,7 +95,7 @@ def bench_e2e(
                 )
                 (t0, f0), (t1, f1) = clock.marks[0], clock.marks[-1]
                 row |= {"frames_per_s": (f1 - f0) / (t1 - t0), "frames": f1 - f0, "seconds": t1 - t0}
-            except Exception as exc:  # noqa: BLE001 - reported per mode, the others go on
+            except Exception as exc:  # reported per mode, the others go on
                 row["status"] = short_error(exc)
             log.info("e2e: %s %s %s", agent_name, mode, row.get("frames_per_s", row["status"]))
         base = next((r for r in agent_rows if r["mode"] == "fp32"), None)

@@ -50,5 +50,5 @@ def gl_renderer() -> str | None:
         physics.render(8, 8)
         with physics.contexts.gl.make_current() as ctx:
             return ctx.call(lambda: GL.glGetString(GL.GL_RENDERER).decode())
-    except Exception as exc:  # noqa: BLE001 - informational only
+    except Exception as exc:  # informational only
         return f"unknown ({exc.__class__.__name__})"

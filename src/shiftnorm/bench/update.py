@@ -104,7 +104,7 @@ def _warmed_up(
             start = time.perf_counter()
             run.fit([first_batch])
             run.warmup_s = time.perf_counter() - start
-        except Exception as exc:  # noqa: BLE001 - reported per mode, the others go on
+        except Exception as exc:  # reported per mode, the others go on
             run.status, run.agent = short_error(exc), None
     log.info("updates: %s %s warm-up %s", agent_name, mode, run.warmup_s or run.status)
     return run
@@ -137,7 +137,7 @@ def bench_updates(
                     continue
                 try:
                     run.times += run.fit(batches[1 + i : 2 + i])
-                except Exception as exc:  # noqa: BLE001
+                except Exception as exc:
                     run.status, run.agent = short_error(exc), None
         agent_rows = [_row(run) for run in runs]
         base = next((r for r in agent_rows if r["mode"] == "fp32"), None)

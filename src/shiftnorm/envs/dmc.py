@@ -20,9 +20,9 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 if os.environ["MUJOCO_GL"] == "egl":
     os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
-from dm_control import suite  # noqa: E402
+from dm_control import suite
 
-from shiftnorm.paper import PAPER_TASKS  # noqa: E402
+from shiftnorm.paper import PAPER_TASKS
 
 
 @dataclass(frozen=True)
@@ -169,5 +169,5 @@ class DMCPixels:
         self._env.task.random.set_state(state)
 
     @property
-    def physics(self):  # noqa: ANN201 - dm_control's Physics
+    def physics(self):  # dm_control's Physics
         return self._env.physics

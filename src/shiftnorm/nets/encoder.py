@@ -93,7 +93,7 @@ class BatchNormConvEncoder(nn.Module):
         self.repr_dim = num_filters * conv_output_size(height, num_layers) ** 2
         self.apply(drqv2_init)
 
-    def forward(self, obs: torch.Tensor, with_stats: bool = False, track_running: bool = True):  # noqa: ANN201
+    def forward(self, obs: torch.Tensor, with_stats: bool = False, track_running: bool = True):
         h = to_encoder_layout(obs, self.channels_last) / 255.0 - 0.5
         stats = []
         for conv, norm in zip(self.convs, self.norms, strict=True):
