@@ -10,7 +10,8 @@ model:
   _target_: shiftnorm.agents.shiftnorm.ShiftNorm
   aug_lr: 2.0e-6  # Table 3 / F.1 augmentation learning rate, for mu and sigma
   # choice: sgd = Algorithm 2 lines 24-25's plain step mu <- mu - lr * grad (F.1 names Adam only for the
-  # policy and Q-function networks); adam moves each of mu, sigma by at most ~aug_lr px per update
+  # policy and Q-function networks); adam moves each of mu, sigma by at most ~aug_lr px per update.
+  # The step is on rho (sigma = softplus(rho)): sigma's is sigmoid(rho)^2 ~ 0.85x line 25's at sigma_0
   aug_optimizer: sgd
   mu_init: 0.0  # mu_0 (pixels)
   # choice: sigma_0 = std of DrQ-v2's uniform integer shift on {-4..4}, sqrt(80/12) = 2.582 px; the paper gives none

@@ -17,7 +17,8 @@ Choices where the paper is silent or ambiguous (each exposed in conf/agent/shift
   views): ``view_mixing`` says whether BatchNorm sees view-averaged features or single views
   (nets/actor_critic.BatchNormTrunk); the default, per_view_norm, normalizes each view as acting does.
 - mu, sigma follow ``aug_optimizer``: sgd (default), the plain step of Algorithm 2 lines 24-25 (F.1
-  names Adam for the policy and Q-function networks only), or adam.
+  names Adam for the policy and Q-function networks only), or adam. The step is taken on mu and on
+  rho (sigma = softplus(rho)), so sigma's own step is sigmoid(rho)^2 ~ 0.85x line 25's at sigma_0.
 - BatchNorm modes: acting and evaluation use running statistics (eval mode); every forward inside
   an update, the target and the momentum networks included, uses batch statistics (train mode) by
   default. Target and momentum networks average the BatchNorm buffers as they average weights.
