@@ -40,8 +40,7 @@ TOL64 = {"rtol": 1e-4, "atol": 1e-5}  # float32 code against float64 arithmetic 
 
 
 # --- recording (never altering) what the update draws and regresses on -----------------------------
-@pytest.fixture
-def draws(monkeypatch: pytest.MonkeyPatch) -> list[torch.Tensor]:
+def record_randn_like(mp: pytest.MonkeyPatch) -> list[torch.Tensor]:
     """Every torch.randn_like draw, in order; the value returned to the caller is the original one."""
     seen: list[torch.Tensor] = []
     original = torch.randn_like
@@ -51,8 +50,13 @@ def draws(monkeypatch: pytest.MonkeyPatch) -> list[torch.Tensor]:
         seen.append(out.detach().clone())
         return out
 
-    monkeypatch.setattr(torch, "randn_like", recording)
+    mp.setattr(torch, "randn_like", recording)
     return seen
+
+
+@pytest.fixture
+def draws(monkeypatch: pytest.MonkeyPatch) -> list[torch.Tensor]:
+    return record_randn_like(monkeypatch)
 
 
 @pytest.fixture

@@ -37,6 +37,7 @@ from .test_loss_values import (
     _perturb,
     _step,
     _twin_mse,
+    record_randn_like,
 )
 
 OBS = (9, 20, 20)  # the conv encoder gives 32 x 3 x 3 features
@@ -76,19 +77,6 @@ def _record_shifts(mp: pytest.MonkeyPatch) -> list[ShiftDraw]:
         return out
 
     mp.setattr(LearnableShift, "sample_shifts", recording)
-    return seen
-
-
-def _record_randn_like(mp: pytest.MonkeyPatch) -> list[torch.Tensor]:
-    seen: list[torch.Tensor] = []
-    original = torch.randn_like
-
-    def recording(*args, **kwargs):
-        out = original(*args, **kwargs)
-        seen.append(out.detach().clone())
-        return out
-
-    mp.setattr(torch, "randn_like", recording)
     return seen
 
 
@@ -300,7 +288,7 @@ def update(request, one_thread) -> Update:
     b = _batch(seed=2)
     before = copy.deepcopy(agent)
     with pytest.MonkeyPatch.context() as mp:
-        shifts, noise, targets = _record_shifts(mp), _record_randn_like(mp), _record_regressions(mp)
+        shifts, noise, targets = _record_shifts(mp), record_randn_like(mp), _record_regressions(mp)
         fit_on(agent, [b])
     return Update(request.param, cfg, before, agent, b, shifts, noise, targets, agent._last_logged)
 
