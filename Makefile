@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 ARGS ?=
 
-.PHONY: install train test lint format bench params repro report docker-smoke clean
+.PHONY: install train test lint format bench params repro report docker-smoke learn-check clean
 
 $(BIN)/shiftnorm-train: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -50,6 +50,11 @@ report: install
 # Build the Docker image and train in it as the non-root user (exit 77: no Docker daemon here). ARGS: extra Hydra overrides
 docker-smoke:
 	bash scripts/docker_smoke.sh $(ARGS)
+
+# Does it learn? DrQ-v2 and ShiftNorm x 2 seeds and the random policy on cartpole_swingup, checked
+# against conf/learn_check.yaml's thresholds (~1.5 h on 2 quiet CPU cores; docs/learning-check.md).
+learn-check: install
+	$(BIN)/shiftnorm-learn-check --work learn-check $(ARGS)
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache

@@ -8,8 +8,27 @@ stages:
       task: ${profile.tasks}
       seed: ${profile.seeds}
     cmd: shiftnorm-pipeline train --agent ${item.agent} --task ${item.task} --seed ${item.seed}
+    # exactly what `shiftnorm-pipeline train` imports (tests/test_dvc_deps.py builds this list from the
+    # import graph): editing the report, the bench or the learning check re-runs no training
     deps:
-      - src/shiftnorm
+      - src/shiftnorm/__init__.py
+      - src/shiftnorm/agents
+      - src/shiftnorm/aug
+      - src/shiftnorm/checkpoint.py
+      - src/shiftnorm/conf.py
+      - src/shiftnorm/config.py
+      - src/shiftnorm/data/__init__.py
+      - src/shiftnorm/data/batch.py
+      - src/shiftnorm/data/stream.py
+      - src/shiftnorm/envs
+      - src/shiftnorm/grid.py
+      - src/shiftnorm/nets
+      - src/shiftnorm/paper.py
+      - src/shiftnorm/pipeline.py
+      - src/shiftnorm/progress.py
+      - src/shiftnorm/replay
+      - src/shiftnorm/tracking.py
+      - src/shiftnorm/train.py
       - conf/config.yaml
       - conf/agent
       - conf/task
@@ -29,7 +48,10 @@ stages:
           cache: false
   report:
     cmd: shiftnorm-report --params params.yaml --runs results --out report
-    deps:
+    deps:  # what `shiftnorm-report` imports (tests/test_dvc_deps.py), and the runs it reads
+      - src/shiftnorm/__init__.py
+      - src/shiftnorm/grid.py
+      - src/shiftnorm/paper.py
       - src/shiftnorm/report
       - results/${profile.name}
     params:

@@ -112,8 +112,15 @@ def test_act_exploration_phases():
     a_eval = agent.act(obs, env_step=0, eval_mode=True)
     assert a_eval.shape == (2,) and a_eval.dtype == np.float32
     np.testing.assert_array_equal(a_eval, agent.act(obs, env_step=10**6, eval_mode=True))
-    random_actions = np.stack([agent.act(obs, 0, False) for _ in range(200)])
-    assert random_actions.min() < -0.8 and random_actions.max() > 0.8  # uniform in [-1, 1]
-    noisy = np.stack([agent.act(obs, 1000, False) for _ in range(200)])
+    n = 2000
+    random_actions = np.stack([agent.act(obs, 0, False) for _ in range(n)])
+    # uniform on [-1, 1]: mean 0 (standard error 0.013 at n = 2000), variance 1/3 (s.e. 0.0067)
+    assert random_actions.min() >= -1.0 and random_actions.max() <= 1.0
+    np.testing.assert_allclose(random_actions.mean(axis=0), 0.0, atol=0.05)
+    np.testing.assert_allclose(random_actions.var(axis=0), 1 / 3, atol=0.027)
+    noisy = np.stack([agent.act(obs, 1000, False) for _ in range(n)])
     assert np.abs(noisy).max() < 1.0
-    assert noisy.std(axis=0).min() == pytest.approx(0.1, abs=0.04)  # schedule at its final stddev
+    # the schedule's final stddev 0.1 around the deterministic action: the sample std's standard
+    # error is 0.1 / sqrt(2n) = 0.0016 and the mean's 0.0022, so 4 of each bound them
+    np.testing.assert_allclose(noisy.std(axis=0), 0.1, atol=0.0064)
+    np.testing.assert_allclose(noisy.mean(axis=0), a_eval, atol=0.009)

@@ -1,0 +1,165 @@
+"""The learning check: its random baseline, its verdict, a tiny run of the command, and the check itself.
+
+The check itself (``-m learning``, ~1.5 h) is deselected by ``make test``; ``make learn-check`` runs it.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from omegaconf import OmegaConf
+
+from shiftnorm.agents.random_policy import RandomAgent
+from shiftnorm.conf import CONF_DIR
+from shiftnorm.learn_check import RunResult, best_constant_action_return, judge, load_check_config, main
+
+CHECK = load_check_config(CONF_DIR / "learn_check.yaml")
+
+
+def test_random_agent_draws_uniform_actions_in_training_and_evaluation() -> None:
+    torch.manual_seed(0)
+    agent = RandomAgent(obs_shape=(9, 84, 84), action_shape=(3,))
+    obs = np.zeros((9, 84, 84), np.uint8)
+    draws = np.stack([agent.act(obs, step, eval_mode=step % 2 == 0) for step in range(30000)])
+    assert draws.shape == (30000, 3) and draws.dtype == np.float32
+    assert draws.min() >= -1.0 and draws.max() <= 1.0
+    # U(-1, 1): mean 0, variance 1/3; with n = 30000 the standard errors are 0.0033 and 0.0017
+    np.testing.assert_allclose(draws.mean(axis=0), 0.0, atol=0.015)
+    np.testing.assert_allclose(draws.var(axis=0), 1 / 3, atol=0.008)
+    evaluation, training = draws[0::2], draws[1::2]
+    assert abs(evaluation.mean() - training.mean()) < 0.02  # evaluation is not deterministic for it
+    assert not list(agent.parameters())  # nothing to learn
+
+
+def test_random_agent_resumes_its_action_stream_from_a_checkpoint() -> None:
+    torch.manual_seed(3)
+    agent = RandomAgent(obs_shape=(9, 84, 84), action_shape=(2,))
+    obs = np.zeros((9, 84, 84), np.uint8)
+    for _ in range(5):
+        agent.act(obs, 0, False)
+    checkpoint: dict = {}
+    agent.on_save_checkpoint(checkpoint)
+    expected = [agent.act(obs, 0, False) for _ in range(4)]
+    torch.manual_seed(99)
+    other = RandomAgent(obs_shape=(9, 84, 84), action_shape=(2,))
+    other.on_load_checkpoint(checkpoint)
+    np.testing.assert_array_equal(np.stack([other.act(obs, 0, False) for _ in range(4)]), np.stack(expected))
+
+
+def _result(agent: str, seed: int, final: float, status: str = "FINISHED") -> RunResult:
+    return RunResult(agent, seed, "id", status, 0, 1.0, [(0, 10.0), (10000, final)])
+
+
+def test_judge_passes_healthy_runs_and_names_each_failure() -> None:
+    check = {**CHECK, "thresholds": {"drqv2": 150, "shiftnorm": 120}, "min_ratio_over_random": 3}
+    randoms = [_result("random", 1, 30.0), _result("random", 2, 35.0)]
+    healthy = [_result("drqv2", 1, 160.0), _result("drqv2", 2, 150.0), _result("shiftnorm", 1, 121.0)]
+    blind = {1: 100.0, 2: 110.0}
+    assert judge(check, randoms + healthy, blind) == []
+
+    low = judge(check, [*randoms, _result("shiftnorm", 2, 119.9)], blind)
+    assert low == ["shiftnorm seed 2: final eval return 119.9 < threshold 120"]
+
+    crashed = judge(check, [*randoms, _result("drqv2", 1, 500.0, status="FAILED")], blind)
+    assert len(crashed) == 1 and crashed[0].startswith("drqv2 seed 1: run FAILED")
+
+    # a threshold that a lucky random policy could reach does not count as evidence
+    lucky = [_result("random", 1, 55.0), _result("drqv2", 1, 400.0)]
+    assert judge(check, lucky, blind) == [
+        "drqv2: threshold 150 is below 3x the random policy's 55.0 on seed 1; "
+        "the check cannot tell learning from chance"
+    ]
+    # nor does one that a constant action reaches without looking at the pixels
+    assert judge(check, [*randoms, _result("shiftnorm", 2, 300.0)], {2: 120.0}) == [
+        "shiftnorm: threshold 120 is not above 120.0, what a constant action scores on seed 2; "
+        "reaching it does not show a policy that looks at the pixels"
+    ]
+
+
+def test_best_constant_action_return_on_cartpole_swingup() -> None:
+    # measured: a = +-1 slams the cart into a wall (~72-76), and the
+    # best level on a 41-point grid, a = +-0.4, swings the pole part-way (~175)
+    ends = best_constant_action_return("cartpole_swingup", 1, episodes=1, levels=2)
+    assert 70.0 < ends < 80.0
+    assert 165.0 < best_constant_action_return("cartpole_swingup", 1, episodes=1) < 185.0
+
+
+def test_thresholds_are_set_for_every_agent_of_the_check() -> None:
+    assert set(CHECK["agents"]) <= set(CHECK["thresholds"])
+    assert CHECK["baseline"] == "random" and len(CHECK["seeds"]) >= 2
+
+
+def test_the_command_runs_each_agent_and_the_random_policy_and_fails_below_threshold(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A tiny real check: the random policy and DrQ-v2, one seed, a threshold no tiny run reaches."""
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    config = {
+        **CHECK,
+        "agents": ["drqv2"],
+        "seeds": [1],
+        "thresholds": {"drqv2": 1.0e6},
+        "learner_overrides": [
+            "agent.model.num_expl_steps=100",
+            "agent.model.hidden_dim=32",
+            "agent.model.feature_dim=16",
+        ],
+    }
+    OmegaConf.save(OmegaConf.create(config), tmp_path / "check.yaml")
+    tiny = [
+        "task.num_train_frames=1000",
+        "agent.loop.num_seed_frames=400",
+        "agent.replay.batch_size=8",
+        "eval_every_frames=500",
+        "num_eval_episodes=1",
+        "log_every_frames=100",
+    ]
+    work = tmp_path / "work"
+    with pytest.raises(SystemExit) as exc:
+        main(["--config", str(tmp_path / "check.yaml"), "--work", str(work), *tiny])
+    assert exc.value.code == 1
+    report = json.loads((work / "learn-check.json").read_text())
+    assert not report["passed"]
+    assert [(r["agent"], r["status"]) for r in report["runs"]] == [
+        ("random", "FINISHED"),
+        ("drqv2", "FINISHED"),
+    ]
+    assert report["failures"][0].startswith("drqv2 seed 1: final eval return")
+    for name in ("random-s1", "drqv2-s1"):
+        with (work / "curves" / f"{name}.csv").open() as f:
+            rows = list(csv.DictReader(f))
+        assert [int(r["frame"]) for r in rows] == [0, 500, 1000]
+        # cartpole_swingup's reward is in [0, 1] per frame, 1000 frames an episode
+        assert all(0.0 <= float(r["eval_return"]) <= 1000.0 for r in rows)
+
+
+def test_the_command_rejects_an_agent_without_threshold(tmp_path: Path) -> None:
+    proc = subprocess.run(
+        [sys.executable, "-m", "shiftnorm.learn_check", "--agents", "sac", "--work", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [
+        "shiftnorm-learn-check: --agents sac: no threshold (allowed: drqv2, shiftnorm)"
+    ]
+    assert not list(tmp_path.iterdir())  # nothing written
+
+
+@pytest.mark.learning
+def test_drqv2_and_shiftnorm_learn_cartpole_swingup(tmp_path: Path) -> None:
+    """The learning check itself (`make learn-check` runs the same command): ~1.5 h on 2 CPU cores."""
+    proc = subprocess.run(
+        [sys.executable, "-m", "shiftnorm.learn_check", "--work", str(tmp_path)],
+        check=False,
+        timeout=3 * 3600,
+    )
+    assert proc.returncode == 0, (tmp_path / "learn-check.json").read_text()
