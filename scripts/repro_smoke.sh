@@ -1,15 +1,23 @@
 #!/usr/bin/env bash
-# The reproduction pipeline end to end: `dvc repro` of the committed profile (smoke), then the checks
-# a user would make: the report's files and figures exist, `dvc metrics show` and `dvc plots show`
-# work on the outputs. Run from a clone with the venv built (`make install`). Prints wall times.
+# The reproduction pipeline end to end, as the README tells users to run it: `dvc exp run -S
+# profile=<committed profile>` (DVC composes params.yaml from conf/), then the checks a user would
+# make: the report's files and figures exist, `dvc exp show`, `dvc metrics show` and `dvc plots show`
+# work on the outputs, `dvc repro` then has nothing to do, and an edit of a report-only file marks
+# only the report stage changed. Run from a git clone with the venv built (`make install`).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export MUJOCO_GL=${MUJOCO_GL:-egl} PATH="$PWD/.venv/bin:$PATH"
 profile=$(python -c "import yaml; print(yaml.safe_load(open('params.yaml'))['profile']['name'])")
 t0=$(date +%s)
-dvc repro
+dvc exp run -S "profile=$profile"
 t1=$(date +%s)
-echo "repro-smoke: dvc repro of profile $profile took $((t1 - t0)) s"
+echo "repro-smoke: dvc exp run -S profile=$profile took $((t1 - t0)) s"
+dvc exp show --no-pager --md | tee /tmp/repro-smoke-exp.txt
+grep -q "final_eval_return" /tmp/repro-smoke-exp.txt || { echo "repro-smoke: FAILED: dvc exp show has no run metrics" >&2; exit 1; }
+dvc repro | tee /tmp/repro-smoke-repro.txt
+if grep -q "Running stage" /tmp/repro-smoke-repro.txt; then
+    echo "repro-smoke: FAILED: dvc repro re-ran stages after dvc exp run" >&2; exit 1
+fi
 for f in report/README.md report/table2.md report/table2.csv report/iqm.csv report/summary.json \
     report/curves.csv report/figures/learning_curves.png; do
     [ -s "$f" ] || { echo "repro-smoke: FAILED: $f is missing or empty" >&2; exit 1; }
@@ -27,4 +35,18 @@ grep -q "final_eval_return" /tmp/repro-smoke-metrics.txt || { echo "repro-smoke:
 dvc plots show --out /tmp/repro-smoke-plots >/dev/null
 [ -s /tmp/repro-smoke-plots/index.html ] || { echo "repro-smoke: FAILED: dvc plots show wrote nothing" >&2; exit 1; }
 dvc status | grep -q "up to date" || { echo "repro-smoke: FAILED: pipeline not up to date after repro" >&2; dvc status; exit 1; }
+# a report-only edit invalidates the report stage and no training (dvc.yaml's deps are exact)
+page=src/shiftnorm/report/page.py
+cp "$page" /tmp/repro-smoke-page.py
+echo "# a report-only edit" >> "$page"
+dvc status --json > /tmp/repro-smoke-status.json
+cp /tmp/repro-smoke-page.py "$page"
+python - <<'PY'
+import json
+
+changed = sorted(json.load(open("/tmp/repro-smoke-status.json")))
+print(f"repro-smoke: dvc status after a report-only edit: changed stages {changed}")
+assert changed == ["report"], changed
+PY
+dvc status | grep -q "up to date" || { echo "repro-smoke: FAILED: not up to date after undoing the edit" >&2; exit 1; }
 echo "repro-smoke: PASSED in $(($(date +%s) - t0)) s"

@@ -128,6 +128,27 @@ def _rows(path: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(f))
 
 
+SHIFT_STARTS = (("sigma", "aug/grad_norm_sigma", 2.581988897), ("mu", "aug/grad_norm_mu", 0.0))
+
+
+def assert_shift_within_its_sgd_bound(client, run_id: str, shift: list[dict]) -> None:
+    # SGD at aug_lr moves rho by lr * |grad| per update and sigma = softplus(rho) by less (its slope
+    # sigmoid(rho) < 1), so |sigma_t - sigma_0| <= lr * sum of the logged gradient norms over updates
+    # (interval means times the interval's updates, one per 4 frames from frame 400; 1.25: slack for
+    # the partial intervals at either end). The same for mu around mu_0 = 0.
+    for series, key, start in SHIFT_STARTS:
+        moved, total, prev = 0.0, 0.0, 400
+        for m in sorted(client.get_metric_history(run_id, key), key=lambda m: m.step):
+            total += m.value * (m.step - prev) / 4
+            prev = m.step
+        bound = 1.25 * 2e-6 * total
+        for axis in ("x", "y"):
+            drift = [abs(float(r[f"{series}_{axis}"]) - start) for r in shift]
+            assert max(drift) <= bound, (series, axis, max(drift), bound)
+            moved = max(moved, drift[-1])
+        assert moved > 0.0, series  # the shift does learn: neither mu nor sigma is frozen
+
+
 def test_one_cell_writes_its_stage_outputs_and_the_report_reads_them(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
@@ -161,8 +182,7 @@ def test_one_cell_writes_its_stage_outputs_and_the_report_reads_them(tmp_path, m
     assert summary["final_eval_return"] == pytest.approx(history[-1].value)
     shift = _rows(folder / "shift.csv")
     assert shift and all(400 <= int(r["frame"]) <= 1000 for r in shift)
-    sigma = [float(r["sigma_x"]) for r in shift]
-    assert all(abs(s - 2.582) < 0.05 for s in sigma)  # sigma_0, moved by at most lr-sized Adam steps
+    assert_shift_within_its_sgd_bound(client, summary["run_id"], shift)
     assert (folder / "run" / "train.log").is_file() and (folder / "run" / "config.yaml").is_file()
 
     # the same files from the MLflow store alone (how cluster grids trained with -m reach the report)

@@ -29,11 +29,11 @@ TINY_CLI = [
 ]
 
 
-def cli(cwd: Path, *overrides: str) -> subprocess.Popen:
+def cli(cwd: Path, *overrides: str, flags: tuple[str, ...] = ()) -> subprocess.Popen:
     env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
     env["MUJOCO_GL"] = "egl"
     return subprocess.Popen(
-        [sys.executable, "-m", "shiftnorm.train", *TINY_CLI, *overrides],
+        [sys.executable, "-m", "shiftnorm.train", *flags, *TINY_CLI, *overrides],
         cwd=cwd,
         env=env,
         stdout=subprocess.PIPE,
@@ -52,6 +52,15 @@ def metrics_by_step(store: Path) -> tuple[mlflow.entities.Run, dict[str, dict[in
         history = sorted(client.get_metric_history(run.info.run_id, key), key=lambda m: m.timestamp)
         series[key] = {m.step: m.value for m in history}  # the last value logged at each step wins
     return run, series
+
+
+def assert_same_metrics(series: dict[str, dict[int, float]], ref: dict[str, dict[int, float]]) -> None:
+    """Every metric logged at the same frames with the same values (float32 round-off allowed)."""
+    assert set(series) == set(ref)
+    for key in ref:
+        assert series[key].keys() == ref[key].keys(), key
+        for step, value in ref[key].items():
+            assert series[key][step] == pytest.approx(value, rel=1e-6, abs=1e-9), (key, step)
 
 
 def wait_for(path_glob: str, root: Path, proc: subprocess.Popen, timeout_s: float = 300) -> None:
@@ -91,11 +100,7 @@ def test_sigkill_then_resume_matches_uninterrupted_run(uninterrupted, tmp_path):
     run, series = metrics_by_step(tmp_path)  # exactly one run: the same MLflow run continued
     ref_run, ref = uninterrupted
     assert run.info.status == "FINISHED" and ref_run.info.status == "FINISHED"
-    assert set(series) == set(ref)
-    for key in ref:
-        assert series[key].keys() == ref[key].keys(), key
-        for step, value in ref[key].items():
-            assert series[key][step] == pytest.approx(value, rel=1e-6, abs=1e-9), (key, step)
+    assert_same_metrics(series, ref)
     assert ref["eval/episode_reward"].keys() == {0, 2000}
     assert (run_dir / "STATUS").read_text().startswith("FINISHED")
 
@@ -117,3 +122,56 @@ def test_sigterm_checkpoints_and_marks_the_run_killed(tmp_path):
     assert len(ckpts) == 1 and int(ckpts[0].stem.split("-")[1]) % 1000 == 0  # at an episode end
     assert (run_dir / "STATUS").read_text().startswith("KILLED")
     assert client.get_run(run.info.run_id).info.status == "KILLED"
+
+
+def _submitit_task_pid(root: Path, launcher: subprocess.Popen, timeout_s: float = 300) -> int:
+    """The pid of the job's task process, which submitit's local executor starts (and restarts)."""
+    deadline = time.time() + timeout_s
+    while time.time() < deadline:
+        found = subprocess.run(
+            ["pgrep", "-f", f"submitit.core._submit {root}"], capture_output=True, text=True, check=False
+        ).stdout.split()
+        if found:
+            return int(found[0])
+        if launcher.poll() is not None:
+            raise AssertionError(f"launcher ended early:\n{launcher.stdout.read()}")
+        time.sleep(0.2)
+    raise AssertionError("no submitit task process appeared")
+
+
+def test_submitit_preemption_checkpoints_requeues_and_continues_the_same_run(uninterrupted, tmp_path):
+    """The launcher's preemption sequence, for real: hydra-submitit-launcher's local executor runs the
+    job under submitit's own signal handlers; USR2 reaches the task (what ``--signal=USR2@300`` sends
+    on Slurm); submitit requeues (the local executor restarts the task) and the job continues."""
+    proc = cli(
+        tmp_path,
+        "checkpoint.every_frames=0",  # the only checkpoint is the preemption's
+        "hydra/launcher=submitit_local",
+        "hydra.launcher.timeout_min=60",
+        f"hydra.launcher.submitit_folder={tmp_path}/submitit",
+        "hydra.sweep.dir=multirun",
+        flags=("--multirun",),
+    )
+    pid = _submitit_task_pid(tmp_path / "submitit", proc)
+    client = mlflow.MlflowClient(f"sqlite:///{tmp_path}/mlflow.db")
+    deadline = time.time() + 300
+    while True:  # wait until updates have begun, so there is learned state to carry over
+        experiment = client.get_experiment_by_name("shiftnorm")
+        runs = client.search_runs(experiment.experiment_id) if experiment else []
+        if runs and client.get_metric_history(runs[0].info.run_id, "train/critic_loss"):
+            break
+        assert time.time() < deadline and proc.poll() is None, "no updates logged"
+        time.sleep(0.5)
+    os.kill(pid, signal.SIGUSR2)
+    out, _ = proc.communicate(timeout=900)
+    assert proc.returncode == 0, out
+
+    logs = "\n".join(p.read_text() for p in (tmp_path / "submitit").rglob("*.out"))
+    assert "received SIGUSR2: checkpointing at the next episode end" in logs
+    assert "Requeued job" in logs and "resuming MLflow run" in logs
+    run, series = metrics_by_step(tmp_path)  # one MLflow run, continued by the requeued job
+    ref_run, ref = uninterrupted
+    assert run.info.status == "FINISHED"
+    assert_same_metrics(series, ref)
+    (run_dir,) = (tmp_path / "checkpoints" / RUN).iterdir()
+    assert (run_dir / "STATUS").read_text().startswith("FINISHED")

@@ -12,7 +12,9 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from omegaconf import DictConfig
 
-CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
+_SOURCE_CONF = Path(__file__).resolve().parents[2] / "conf"  # a source tree or an editable install
+_PACKAGED_CONF = Path(__file__).resolve().parent / "_conf"  # a wheel or `pip install .` (setup.py)
+CONF_DIR = _PACKAGED_CONF if (_PACKAGED_CONF / "config.yaml").is_file() else _SOURCE_CONF
 
 
 def compose_config(

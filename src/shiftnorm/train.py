@@ -2,7 +2,8 @@
 
 Exit codes: 0 finished; 2 bad input (config, resume checkpoint, tracking server), nothing written;
 1 the run failed (exception or a non-finite loss; the MLflow run is FAILED); 128 + signal number
-after SIGTERM/SIGINT (a checkpoint is written at the next episode end, the MLflow run is KILLED).
+after SIGTERM/SIGINT or the preemption signal (shiftnorm.stopping: a checkpoint is written at the next
+episode end, the MLflow run is KILLED; a submitit job is then requeued by submitit's own handler).
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ from shiftnorm.progress import FrameProgressBar
 from shiftnorm.replay.archive import ReplayArchive
 from shiftnorm.replay.sampler import NStepSampler
 from shiftnorm.replay.storage import FrameRingStorage
+from shiftnorm.stopping import ReclaimSignals, StopOnSignal
 from shiftnorm.tracking import check_tracking_server, flatten, log_config, make_logger, resolve_tracking_uri
 
 EVAL_SEED_OFFSET = 100_000  # the eval env gets its own episodes: seed + offset
@@ -148,47 +150,6 @@ class Outcome:
     exit_code: int
 
 
-class _StopOnSignal:
-    """SIGTERM/SIGINT ask for a graceful stop (checkpoint at the next episode end); a second one exits."""
-
-    def __init__(self, stop: threading.Event) -> None:
-        self.stop = stop
-        self.signum: int | None = None
-        self._previous: dict[int, Any] = {}
-
-    def __enter__(self) -> _StopOnSignal:
-        if threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGTERM, signal.SIGINT):
-                self._previous[sig] = signal.signal(sig, self._handle)
-        return self
-
-    def _handle(self, signum: int, frame: Any) -> None:
-        if self.stop.is_set():
-            raise KeyboardInterrupt  # second signal: stop now
-        self.signum = signum
-        self.stop.set()
-        log.warning(
-            "received %s: checkpointing at the next episode end, then stopping", signal.Signals(signum).name
-        )
-
-    def __exit__(self, *exc: Any) -> None:
-        for sig, handler in self._previous.items():
-            signal.signal(sig, handler)
-
-    def reclaim(self) -> None:
-        """Take SIGTERM back from Lightning, which would stop at the next batch, not an episode end."""
-        if threading.current_thread() is threading.main_thread():
-            signal.signal(signal.SIGTERM, self._handle)
-
-
-class _ReclaimSignals(L.Callback):
-    def __init__(self, signals: _StopOnSignal) -> None:
-        self.signals = signals
-
-    def on_train_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
-        self.signals.reclaim()
-
-
 def train(cfg: DictConfig, run_dir: Path, launch_dir: Path, resume_from: Path | None = None) -> Outcome:
     """Fit one run (new, or continued from ``resume_from``) and record how it ended."""
     saved = load_checkpoint_meta(resume_from) if resume_from is not None else None
@@ -201,8 +162,8 @@ def train(cfg: DictConfig, run_dir: Path, launch_dir: Path, resume_from: Path | 
     checkpointer = FrameCheckpointer(
         ckpt_dir, stream, cfg.checkpoint.every_frames, cfg.checkpoint.keep_last, run_id, stop, _flat(cfg)
     )
-    signals = _StopOnSignal(stop)
-    trainer = _make_trainer(cfg, run_dir, logger, [checkpointer, _ReclaimSignals(signals)])
+    signals = StopOnSignal(stop)
+    trainer = _make_trainer(cfg, run_dir, logger, [checkpointer, ReclaimSignals(signals)])
     if not saved:
         log.info(
             "collecting %d seed frames (and the frame-0 evaluation) before the first update",
@@ -220,6 +181,7 @@ def train(cfg: DictConfig, run_dir: Path, launch_dir: Path, resume_from: Path | 
     log.info("browse it with: mlflow ui --backend-store-uri %s", uri)
     logging.getLogger().removeHandler(file_log)
     file_log.close()
+    signals.hand_over()  # a preempted submitit job: its handler requeues the job and exits here
     return Outcome(status, run_id, agent, stream.frames, exit_code)
 
 
@@ -264,7 +226,7 @@ def _fit(
     agent: OnlineAgent,
     stream: OnlineStream,
     resume_from: Path | None,
-    signals: _StopOnSignal,
+    signals: StopOnSignal,
     logger: MLFlowLogger,
     ckpt_dir: Path,
 ) -> tuple[str, int, BaseException | None]:

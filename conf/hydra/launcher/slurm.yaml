@@ -14,7 +14,8 @@ mem_gb: 64  # a full 10^6-step replay is ~21 GB of frames
 tasks_per_node: 1
 nodes: 1
 partition: null
-# SIGTERM reaches shiftnorm-train at the time limit; it checkpoints at the next episode end.
+# USR2 (submitit's preemption signal) reaches shiftnorm-train this long before the time limit and on
+# preemption: it checkpoints at the next episode end, then submitit requeues the job, which resumes.
 signal_delay_s: 300
 array_parallelism: 64
 setup:

@@ -1,0 +1,80 @@
+"""Graceful stops: which signals stop a run at the next episode end, and who acts after that.
+
+SIGTERM and SIGINT (Slurm's time limit, Ctrl-C, ``docker stop``) and the preemption signal of a
+submitit job (``SUBMITIT_PREEMPT_SIGNAL``, USR2 by default; ``--signal=USR2@300`` in conf/hydra/
+launcher/slurm.yaml) all ask for the same thing: a checkpoint at the next episode end, then the run is
+KILLED, which ``resume=auto`` continues. A second signal stops at once.
+
+The preemption signal was submitit's before it was ours: its handler requeues the job and exits. We
+hand the signal back to that handler only after the checkpoint is written and the MLflow run is
+marked KILLED (``hand_over``), so the requeued job resumes the same run instead of starting anew.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import threading
+from collections.abc import Callable
+from typing import Any
+
+import lightning as L
+
+log = logging.getLogger("shiftnorm")
+
+
+def preemption_signal() -> signal.Signals:
+    """The signal submitit's handler takes as preemption (its own rule: SUBMITIT_PREEMPT_SIGNAL)."""
+    name = os.environ.get("SUBMITIT_PREEMPT_SIGNAL", "USR2")
+    return signal.Signals[name if name.startswith("SIG") else f"SIG{name}"]
+
+
+class StopOnSignal:
+    """Within ``with``: the stop signals set ``stop`` (checkpoint at the next episode end, then stop)."""
+
+    def __init__(self, stop: threading.Event) -> None:
+        self.stop = stop
+        self.signum: int | None = None
+        self.preempt = preemption_signal()
+        self._previous: dict[int, Any] = {}
+
+    def __enter__(self) -> StopOnSignal:
+        if threading.current_thread() is threading.main_thread():
+            for sig in dict.fromkeys((signal.SIGTERM, signal.SIGINT, self.preempt)):
+                self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        if self.stop.is_set():
+            raise KeyboardInterrupt  # second signal: stop now
+        self.signum = signum
+        self.stop.set()
+        log.warning(
+            "received %s: checkpointing at the next episode end, then stopping", signal.Signals(signum).name
+        )
+
+    def __exit__(self, *exc: Any) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+
+    def reclaim(self) -> None:
+        """Take SIGTERM back from Lightning, which would stop at the next batch, not an episode end."""
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGTERM, self._handle)
+
+    def hand_over(self) -> None:
+        """After a preemption stop is recorded: run the handler the signal had before (submitit's
+        requeue-and-exit), if it had one. Nothing to do after any other stop."""
+        previous: Callable | None = self._previous.get(self.preempt)
+        if self.signum == self.preempt and callable(previous):
+            log.info("handing %s to the handler it had before (the job's requeue)", self.preempt.name)
+            previous(self.signum, None)
+
+
+class ReclaimSignals(L.Callback):
+    def __init__(self, signals: StopOnSignal) -> None:
+        self.signals = signals
+
+    def on_train_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        self.signals.reclaim()

@@ -1,0 +1,94 @@
+"""Exact resume for ShiftNorm and SAC, from both kinds of stop, in one continued run per agent.
+
+The run is stopped twice: by SIGTERM (a graceful stop: checkpoint at the next episode end, KILLED)
+and later by SIGKILL (nothing recorded: the last periodic checkpoint is all there is, and the work
+after it is redone). ``checkpoint.keep_last=1`` prunes the older checkpoints, and the middle segment
+runs with another ``perf.replay_frames`` (the same samples from a torch tensor instead of numpy).
+Every logged value must equal an uninterrupted run's: for ShiftNorm that needs mu, sigma and their
+optimizer, the momentum networks, the BatchNorm buffers and Eq. 9's running reference restored; for
+SAC log alpha and its optimizer. (DrQ-v2's own cases are in test_resume.py.)
+"""
+
+from __future__ import annotations
+
+import signal
+import time
+from pathlib import Path
+
+import mlflow
+import pytest
+
+from tests.test_resume import TINY_CLI, assert_same_metrics, cli, metrics_by_step, wait_for
+
+MATRIX_CLI = [
+    *[o for o in TINY_CLI if not o.startswith(("task.num_train_frames", "checkpoint.", "eval_every"))],
+    "task.num_train_frames=3000",
+    "eval_every_frames=3000",
+    "checkpoint.every_frames=1000",
+    "checkpoint.keep_last=1",
+]
+
+
+def _run(cwd: Path, agent: str, *overrides: str):
+    return cli(cwd, f"agent={agent}", *MATRIX_CLI, *overrides)
+
+
+def _wait_for_metric(store: Path, key: str, proc, after_frame: int = 0, timeout_s: float = 300) -> None:
+    client = mlflow.MlflowClient(f"sqlite:///{store}/mlflow.db")
+    deadline = time.time() + timeout_s
+    while time.time() < deadline:
+        experiment = client.get_experiment_by_name("shiftnorm")
+        runs = client.search_runs(experiment.experiment_id) if experiment else []
+        if runs and any(m.step > after_frame for m in client.get_metric_history(runs[0].info.run_id, key)):
+            return
+        if proc.poll() is not None:
+            raise AssertionError(f"run ended early:\n{proc.stdout.read()}")
+        time.sleep(0.3)
+    raise AssertionError(f"{key} past frame {after_frame} did not appear")
+
+
+def _uninterrupted(root: Path, agent: str):
+    root.mkdir()
+    proc = _run(root, agent)
+    out, _ = proc.communicate(timeout=900)
+    assert proc.returncode == 0, out
+    return metrics_by_step(root)
+
+
+@pytest.mark.parametrize("agent", ["shiftnorm", "sac"])
+def test_sigterm_then_sigkill_with_pruning_and_a_perf_change_resumes_exactly(agent, tmp_path):
+    ref_run, ref = _uninterrupted(tmp_path / "straight", agent)
+
+    chain = tmp_path / "chain"
+    chain.mkdir()
+    run_name = f"{agent}-cartpole_swingup-s1"
+    first = _run(chain, agent)
+    _wait_for_metric(chain, "train/critic_loss", first)  # updates have begun
+    first.send_signal(signal.SIGTERM)
+    out, _ = first.communicate(timeout=300)
+    assert first.returncode == 128 + signal.SIGTERM, out
+    (ckpt_dir,) = (chain / "checkpoints" / run_name).iterdir()
+    assert (ckpt_dir / "STATUS").read_text().startswith("KILLED")
+    assert [p.name for p in ckpt_dir.glob("frame-*.ckpt")] == ["frame-000000001000.ckpt"]
+
+    second = _run(chain, agent, "perf.replay_frames=pinned")
+    wait_for(f"checkpoints/{run_name}/*/frame-000000002000.ckpt", chain, second)
+    _wait_for_metric(chain, "train/critic_loss", second, after_frame=2100)  # past the checkpoint
+    second.send_signal(signal.SIGKILL)
+    second.wait(timeout=60)
+    assert sorted(p.name for p in ckpt_dir.glob("frame-*.ckpt")) == ["frame-000000002000.ckpt"]  # pruned
+    assert not (ckpt_dir / "STATUS").exists()  # a SIGKILLed run records nothing
+
+    third = _run(chain, agent)
+    out, _ = third.communicate(timeout=900)
+    assert third.returncode == 0, out
+    assert "resuming MLflow run" in out
+
+    run, series = metrics_by_step(chain)  # exactly one MLflow run, continued twice
+    assert run.info.status == ref_run.info.status == "FINISHED"
+    assert_same_metrics(series, ref)
+    if agent == "shiftnorm":
+        assert {"aug/mu_x", "aug/sigma_x", "train/loss_batchstats_eq9"} <= set(ref)
+    else:
+        assert "train/alpha" in ref
+    assert (ckpt_dir / "STATUS").read_text().startswith("FINISHED")
