@@ -8,6 +8,9 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 export MUJOCO_GL=${MUJOCO_GL:-egl} PATH="$PWD/.venv/bin:$PATH"
 profile=$(python -c "import yaml; print(yaml.safe_load(open('params.yaml'))['profile']['name'])")
+# dvc exp run records the experiment as a git commit: it needs an identity (only set if missing)
+git config user.name >/dev/null || git config user.name "repro smoke"
+git config user.email >/dev/null || git config user.email "repro-smoke@localhost"
 t0=$(date +%s)
 dvc exp run -S "profile=$profile"
 t1=$(date +%s)

@@ -26,6 +26,13 @@ MATRIX_CLI = [
     "eval_every_frames=3000",
     "checkpoint.every_frames=1000",
     "checkpoint.keep_last=1",
+    # cheaper pixels (the same in every segment): rendering is most of a tiny run's time
+    "agent.loop.update_every_steps=4",  # half DrQ-v2's updates: a chain still has ~600 to carry
+    "env.image_size=48",
+    "env.render.shadows=false",
+    "env.render.reflections=false",
+    "env.render.skybox=false",
+    "env.render.multisampling=false",
 ]
 
 

@@ -59,6 +59,11 @@ def read_status(run_dir: Path) -> str | None:
     return path.read_text().split()[0] if path.exists() else None
 
 
+def clear_status(run_dir: Path) -> None:
+    """A run that (re)starts is running: an earlier stop's STATUS (KILLED) no longer describes it."""
+    (run_dir / "STATUS").unlink(missing_ok=True)
+
+
 def write_status(run_dir: Path, status: str, detail: str = "") -> None:
     run_dir.mkdir(parents=True, exist_ok=True)
     tmp = run_dir / "STATUS.tmp"

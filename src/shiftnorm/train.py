@@ -27,6 +27,7 @@ from shiftnorm.agents.online import NonFiniteLossError, OnlineAgent
 from shiftnorm.checkpoint import (
     FrameCheckpointer,
     StreamLoader,
+    clear_status,
     load_checkpoint_meta,
     resolve_resume,
     write_status,
@@ -157,6 +158,7 @@ def train(cfg: DictConfig, run_dir: Path, launch_dir: Path, resume_from: Path | 
     logger = _open_mlflow_run(cfg, run_dir, launch_dir, saved, resume_from)
     run_id = logger.run_id
     ckpt_dir = launch_dir / cfg.checkpoint.dir / run_id
+    clear_status(ckpt_dir)  # absent while running, so a SIGKILL after this resume leaves none
     stop = threading.Event()
     agent, stream = build(cfg, archive=ReplayArchive(ckpt_dir / "replay"), stop=stop)
     checkpointer = FrameCheckpointer(
@@ -297,4 +299,8 @@ def main(cfg: DictConfig) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    # `python -m shiftnorm.train`: run the importable module's main, not this __main__ copy, so that a
+    # launcher that pickles the task function (submitit) pickles a reference, not this module's globals
+    from shiftnorm.train import main as importable_main
+
+    importable_main()
