@@ -48,17 +48,16 @@ def test_runtime_settings():
     assert instructions("CMD") == ['["shiftnorm-train", "--help"]']
 
 
-def test_a_regular_install_that_needs_no_source_tree():
-    # setup.py puts conf/ into the package; the build folder is deleted after the install
-    assert "pip-install.sh --no-deps /opt/shiftnorm" in DOCKERFILE and "-e /opt/shiftnorm" not in DOCKERFILE
-    assert "COPY pyproject.toml setup.py MANIFEST.in README.md ./" in DOCKERFILE
+def test_editable_install_keeps_conf_next_to_src():
+    # shiftnorm.train finds its Hydra configs at <src>/../conf.
+    assert "-e /opt/shiftnorm" in DOCKERFILE
+    assert "WORKDIR /opt/shiftnorm" in DOCKERFILE
     assert "COPY conf ./conf" in DOCKERFILE and "COPY src ./src" in DOCKERFILE
-    assert "rm -rf /opt/shiftnorm" in DOCKERFILE
 
 
 def test_build_context_has_what_the_dockerfile_uses():
     ignore = (ROOT / ".dockerignore").read_text().split()
-    for path in ["pyproject.toml", "setup.py", "MANIFEST.in", "README.md", "conf/", "src/", "docker/"]:
+    for path in ["pyproject.toml", "README.md", "conf/", "src/", "docker/"]:
         assert f"!{path}" in ignore
     for source in re.findall(r"source=([\w./-]+)", DOCKERFILE):
         assert (ROOT / source).exists(), source
