@@ -29,6 +29,7 @@ from omegaconf import OmegaConf
 from shiftnorm.conf import CONF_DIR, compose_config
 
 EVAL_METRIC = "eval/episode_reward"
+EXPERIMENT = "learn-check"  # the MLflow experiment of the check's runs, in <work>/mlflow.db
 
 
 @dataclass
@@ -66,7 +67,7 @@ def train_command(check: dict[str, Any], agent: str, seed: int, work: Path, extr
         f"seed={seed}",
         "resume=never",
         f"mlflow.tracking_uri=sqlite:///{work.resolve()}/mlflow.db",
-        "mlflow.experiment_name=learn-check",
+        f"mlflow.experiment_name={EXPERIMENT}",
     ]
     if agent != check["baseline"]:
         overrides += list(check.get("learner_overrides", []))
@@ -98,7 +99,7 @@ def read_newest_run(work: Path, run_name: str) -> tuple[str, str, list[tuple[int
     import mlflow
 
     client = mlflow.MlflowClient(f"sqlite:///{work.resolve()}/mlflow.db")
-    experiment = client.get_experiment_by_name("learn-check")
+    experiment = client.get_experiment_by_name(EXPERIMENT)
     if experiment is None:
         return "", "NOT_STARTED", []
     runs = client.search_runs(
@@ -124,7 +125,7 @@ def best_constant_action_return(task: str, seed: int, episodes: int, levels: int
     """
     from dm_control import suite
 
-    from shiftnorm.envs.dmc import split_task_name
+    from shiftnorm.envs.dmc import split_task_name, to_actuator_range
     from shiftnorm.train import EVAL_SEED_OFFSET
 
     domain, task_name = split_task_name(task)
@@ -132,7 +133,7 @@ def best_constant_action_return(task: str, seed: int, episodes: int, levels: int
     spec = env.action_spec()
     best = float("-inf")
     for level in np.linspace(-1.0, 1.0, levels):
-        action = spec.minimum + (level + 1.0) / 2.0 * (spec.maximum - spec.minimum)  # as the agents' [-1, 1]
+        action = to_actuator_range(np.full(spec.shape, level), spec.minimum, spec.maximum)
         total = 0.0
         for _ in range(episodes):
             ts = env.reset()

@@ -150,16 +150,8 @@ class DMCPixels:
         )
 
     def to_actuator_range(self, action: np.ndarray) -> np.ndarray:
-        """The policy's [-1, 1] mapped affinely onto each actuator's [minimum, maximum], as DrQ-v2 does.
-
-        -1 -> minimum, +1 -> maximum, 0 -> the midpoint (quadruped_walk's actuators are not all
-        [-1, 1]). Agents and the replay keep the policy's [-1, 1] actions.
-        """
-        if np.any(np.abs(action) > 1.0 + 1e-6):
-            raise ValueError(f"action {action} outside the policy's range [-1, 1]")
-        unit = (np.clip(action, -1.0, 1.0).astype(np.float64) + 1.0) / 2.0
-        scaled = self._action_min + unit * (self._action_max - self._action_min)
-        return scaled.astype(self._action_dtype)
+        """The policy's [-1, 1] on this task's actuators (``to_actuator_range`` below)."""
+        return to_actuator_range(action, self._action_min, self._action_max).astype(self._action_dtype)
 
     def random_state(self) -> tuple:
         """The task's RandomState, which alone decides the next reset's initial state."""
@@ -171,3 +163,15 @@ class DMCPixels:
     @property
     def physics(self):  # dm_control's Physics
         return self._env.physics
+
+
+def to_actuator_range(action: np.ndarray, minimum: np.ndarray, maximum: np.ndarray) -> np.ndarray:
+    """The policy's [-1, 1] mapped affinely onto each actuator's [minimum, maximum], as DrQ-v2 does.
+
+    -1 -> minimum, +1 -> maximum, 0 -> the midpoint (quadruped_walk's actuators are not all
+    [-1, 1]). Agents and the replay keep the policy's [-1, 1] actions.
+    """
+    if np.any(np.abs(action) > 1.0 + 1e-6):
+        raise ValueError(f"action {action} outside the policy's range [-1, 1]")
+    unit = (np.clip(action, -1.0, 1.0).astype(np.float64) + 1.0) / 2.0
+    return minimum + unit * (maximum - minimum)
