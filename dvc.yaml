@@ -27,6 +27,7 @@ stages:
       - src/shiftnorm/pipeline.py
       - src/shiftnorm/progress.py
       - src/shiftnorm/replay
+      - src/shiftnorm/schema.py
       - src/shiftnorm/stopping.py
       - src/shiftnorm/tracking.py
       - src/shiftnorm/train.py

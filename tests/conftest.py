@@ -22,6 +22,7 @@ TINY = [
     "eval_every_frames=500",
     "num_eval_episodes=1",
     "log_every_frames=100",
+    "checkpoint.every_frames=0",  # only on a stop (the default 100k frames would never trigger)
 ]
 
 

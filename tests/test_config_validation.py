@@ -40,6 +40,52 @@ BAD = [
     (["env.render.shadows=0"], "env.render.shadows=0: allowed true or false"),
     (["+env.render.fog=false"], "env.render.fog: unknown key (allowed here: multisampling, reflections"),
     (["agent=shiftnorm", "agent.model.num_views=0"], "agent.model.num_views=0"),
+    # types of nested values and of the agent's own keys (its __init__ annotations)
+    (
+        ["agent.model.stddev_schedule='linear(1.0,0.1,500000)'"],
+        "agent.model.stddev_schedule='linear(1.0,0.1,500000)': allowed a mapping",
+    ),
+    (["task.stddev_schedule.init=abc"], "task.stddev_schedule.init='abc': allowed a number > 0"),
+    (["task.stddev_schedule=fast"], "task.stddev_schedule='fast': allowed a mapping"),
+    (
+        ["agent=shiftnorm", "agent.model.use_similarity_eq8=1"],
+        "agent.model.use_similarity_eq8=1: allowed true or false",
+    ),
+    (
+        ["agent=sac", "agent.model.log_std_bounds=[-10]"],
+        "agent.model.log_std_bounds=[-10]: allowed a list of 2",
+    ),
+    (
+        ["agent=sac", "agent.model.target_entropy=high"],
+        "agent.model.target_entropy='high': allowed a number or null",
+    ),
+    (["agent.replay=5"], "agent.replay=5: allowed a mapping"),
+    # values whose effect would show only later
+    (
+        ["agent.loop.num_seed_frames=0"],
+        "agent.loop.num_seed_frames=0: the first update comes after 2 env steps, too few for a 3-step "
+        "transition (agent.replay.nstep); allowed: at least 2 frames",
+    ),
+    (
+        ["task.action_repeat=500", "task.num_train_frames=2000", "agent.loop.num_seed_frames=500"],
+        "agent.replay.nstep=3: longer than an episode (2 env steps",
+    ),
+    (
+        ["agent.replay.capacity=100000000", "task.num_train_frames=200000000"],
+        "agent.replay.capacity=100000000: the replay's frames would take 1971.4 GiB",
+    ),
+    (
+        ["eval_every_frames=2000"],
+        "eval_every_frames=2000: above task.num_train_frames=1000, so only the untrained",
+    ),
+    (
+        ["checkpoint.every_frames=2000"],
+        "checkpoint.every_frames=2000: above task.num_train_frames=1000, so no periodic",
+    ),
+    (
+        ["log_every_frames=1200"],
+        "log_every_frames=1200: above task.num_train_frames=1000, so no train/* metric",
+    ),
     (["mlflow.tracking_uri=http://127.0.0.1:9"], "MLflow tracking server http://127.0.0.1:9 is unreachable"),
     (["resume=/nonexistent/run"], "resume=/nonexistent/run: no such checkpoint file or folder"),
 ]
@@ -106,3 +152,47 @@ def test_resume_may_change_execution_modes_but_not_rendering():
     older = {k: v for k, v in saved.items() if not k.startswith(("env.render", "perf"))}
     assert resume_mismatches(compose_config(TINY), older) == []
     assert resume_mismatches(cheap, older) == ["env.render.shadows: checkpoint True, now False"]
+
+
+@pytest.mark.parametrize(
+    ("override", "listing"),
+    [
+        ("agent=drqv3", "Could not find 'agent/drqv3'"),
+        ("task=cartpole_nope", "Could not find 'task/cartpole_nope'"),
+        ("agent.model.lr=[1", "no viable alternative at input '[1'"),
+        ("+seed=3", "Could not append to config. An item is already at 'seed'"),
+    ],
+)
+def test_a_config_hydra_cannot_compose_exits_2_and_writes_nothing(override, listing, tmp_path):
+    """Hydra's own message (the listing of the group's options) is kept; the exit code is ours."""
+    env = {k: v for k, v in os.environ.items() if k not in ("MLFLOW_TRACKING_URI", "HYDRA_FULL_ERROR")}
+    proc = subprocess.run(
+        [sys.executable, "-m", "shiftnorm.train", override],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 2, proc.stderr
+    assert listing in proc.stderr
+    assert proc.stderr.rstrip().endswith(
+        "shiftnorm-train: Hydra could not compose the config (above); nothing was written"
+    )
+    assert "Traceback" not in proc.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_every_preset_and_profile_validates():
+    """The shipped shortcuts pass the checks above (e.g. no cadence beyond their budgets)."""
+    from shiftnorm.conf import CONF_DIR
+    from shiftnorm.config import validate
+    from shiftnorm.pipeline import compose_params, training_config
+
+    for preset in sorted(p.stem for p in (CONF_DIR / "preset").glob("*.yaml")):
+        validate(compose_config([f"preset={preset}"]))
+    for name in sorted(p.stem for p in (CONF_DIR / "profile").glob("*.yaml")):
+        profile = compose_params([f"profile={name}"])["profile"]
+        for agent in profile["agents"]:
+            for task in profile["tasks"]:
+                validate(training_config(profile, agent, task, profile["seeds"][0]))

@@ -2,9 +2,11 @@ import itertools
 
 import lightning as L
 import numpy as np
+import pytest
 import torch
 from torch.utils.data import DataLoader
 
+from shiftnorm.config import min_seed_frames, steps_at_first_update
 from shiftnorm.data.stream import OnlineStream
 from shiftnorm.envs.dmc import DMCPixels
 from shiftnorm.replay.sampler import NStepSampler
@@ -13,7 +15,7 @@ from shiftnorm.train import build
 
 
 def _stream(
-    policy, *, action_repeat=2, update_every_steps=2, num_seed_frames=40, budget=10_000, eval_every=0
+    policy, *, action_repeat=2, update_every_steps=2, num_seed_frames=40, budget=10_000, eval_every=0, nstep=3
 ):
     env = DMCPixels("cartpole_swingup", seed=0, action_repeat=action_repeat)
     eval_env = DMCPixels("cartpole_swingup", seed=1, action_repeat=action_repeat)
@@ -22,7 +24,7 @@ def _stream(
         env,
         eval_env,
         storage,
-        NStepSampler(3, 0.99, 3),
+        NStepSampler(nstep, 0.99, 3),
         policy,
         batch_size=4,
         num_train_frames=budget,
@@ -117,3 +119,33 @@ def test_training_step_pulls_its_own_batch_so_the_policy_does_not_lag(tiny_cfg):
         if env_step >= seed_steps:
             # the block starting at env step s is preceded by (s - seed_steps) / 2 updates
             assert updates == (env_step - seed_steps) // 2, (env_step, updates)
+
+
+@pytest.mark.parametrize(
+    ("action_repeat", "update_every", "nstep"), [(2, 1, 3), (2, 2, 3), (4, 1, 5), (8, 3, 10)]
+)
+def test_seed_frames_the_validation_allows_are_exactly_those_whose_first_update_draws(
+    action_repeat, update_every, nstep
+):
+    """The config check (shiftnorm.config) against the real stream and sampler: at its minimum the
+    first batch is drawn after the predicted number of steps; one env step fewer and it cannot be."""
+    least = min_seed_frames(nstep, update_every, action_repeat)
+    stream = _stream(
+        _zero_policy,
+        action_repeat=action_repeat,
+        update_every_steps=update_every,
+        num_seed_frames=least,
+        nstep=nstep,
+    )
+    first = next(iter(stream))
+    assert first.env_steps == steps_at_first_update(least, update_every, action_repeat) >= nstep
+    if least >= action_repeat:
+        short = _stream(
+            _zero_policy,
+            action_repeat=action_repeat,
+            update_every_steps=update_every,
+            num_seed_frames=least - action_repeat,
+            nstep=nstep,
+        )
+        with pytest.raises(ValueError, match="too few"):
+            next(iter(short))

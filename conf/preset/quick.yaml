@@ -9,3 +9,5 @@ agent:
 eval_every_frames: 2000
 num_eval_episodes: 2
 log_every_frames: 500
+checkpoint:
+  every_frames: 0  # only on a stop signal (the default 100k would never trigger in 6k frames)

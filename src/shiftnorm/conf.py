@@ -26,6 +26,9 @@ def compose_config(
     """
     from hydra import compose, initialize_config_dir
 
+    from shiftnorm.schema import register
+
+    register()  # conf/config.yaml's first default: the schema's values
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         return compose(
             config_name=config_name, overrides=list(overrides or []), return_hydra_config=return_hydra_config

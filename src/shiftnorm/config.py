@@ -1,23 +1,29 @@
 """Validation of the composed config, before any env, replay, folder or MLflow run is created.
 
 Every problem becomes one line naming the key, the value and what is allowed; ``shiftnorm-train``
-prints them and exits with code 2. Agent hyperparameters are checked against the ``__init__``
-signature of the agent class named by ``agent.model._target_``, so a new agent needs no schema
-entry here, only its own ranges if it adds new kinds of values.
+prints them and exits with code 2. Types, defaults and ranges come from one place,
+``shiftnorm.schema``; an agent's ``model`` block is checked against the ``__init__`` annotations of
+the class its ``_target_`` names (ranges: ``schema.MODEL_RANGES``), so a new agent needs no entry
+here. Then come the constraints between keys, and the checks of values whose effect would otherwise
+show only later: a first update that could not draw a batch, a replay larger than the memory there
+is, an evaluation, checkpoint or log cadence that would never trigger.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import inspect
-from collections.abc import Callable
-from dataclasses import dataclass
+import math
+import types
+import typing
+from pathlib import Path
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from shiftnorm.agents.execution import COMPILE_MODES
-from shiftnorm.replay.storage import FRAME_LOCATIONS
+from shiftnorm.paper import DMC_EPISODE_FRAMES
+from shiftnorm.schema import MODEL_MAPPINGS, MODEL_RANGES, Allowed, TrainConfig
 
 
 class ConfigError(ValueError):
@@ -28,141 +34,79 @@ class ConfigError(ValueError):
         self.errors = errors
 
 
-@dataclass(frozen=True)
-class Rule:
-    types: tuple[type, ...]
-    check: Callable[[Any], bool] = lambda v: True
-    allowed: str = ""
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)  # true/false is not an integer here
 
 
-def _int(check: Callable[[Any], bool] = lambda v: True, allowed: str = "") -> Rule:
-    return Rule((int,), check, allowed)
-
-
-POSITIVE_INT = _int(lambda v: v > 0, "an integer > 0")
-NON_NEGATIVE_INT = _int(lambda v: v >= 0, "an integer >= 0")
-POSITIVE_FLOAT = Rule((int, float), lambda v: v > 0, "a number > 0")
-UNIT_FLOAT = Rule((int, float), lambda v: 0 <= v <= 1, "a number in [0, 1]")
-BOOL = Rule((bool,), allowed="true or false")
-STR = Rule((str,), allowed="a string")
-OPT_STR = Rule((str, type(None)), allowed="a string or null")
-ANY = Rule((object,))
-
-# Top-level and group keys of conf/ (the agent's model block is checked against its class).
-SCHEMA: dict[str, Any] = {
-    "seed": NON_NEGATIVE_INT,
-    "run_name": STR,
-    "run_dir": STR,
-    "resume": Rule((str,), lambda v: bool(v), "'auto', 'never' or a checkpoint path"),
-    "env": {
-        "image_size": _int(lambda v: v >= 16, "an integer >= 16"),
-        "frame_stack": POSITIVE_INT,
-        "render": {"shadows": BOOL, "reflections": BOOL, "skybox": BOOL, "multisampling": BOOL},
-    },
-    "eval_every_frames": NON_NEGATIVE_INT,
-    "num_eval_episodes": POSITIVE_INT,
-    "log_every_frames": POSITIVE_INT,
-    "checkpoint": {"dir": STR, "every_frames": NON_NEGATIVE_INT, "keep_last": POSITIVE_INT},
-    "trainer": {
-        "accelerator": Rule(
-            (str,), lambda v: v in ("auto", "cpu", "gpu", "cuda", "mps"), "auto, cpu, gpu, cuda or mps"
-        ),
-        "precision": Rule(
-            (str, int),
-            lambda v: str(v) in ("32-true", "32", "bf16-mixed", "16-mixed"),
-            "32-true, bf16-mixed or 16-mixed",
-        ),
-    },
-    "perf": {
-        "channels_last": BOOL,
-        "compile": BOOL,
-        "compile_mode": Rule((str,), lambda v: v in COMPILE_MODES, ", ".join(COMPILE_MODES)),
-        "replay_frames": Rule((str,), lambda v: v in FRAME_LOCATIONS, ", ".join(FRAME_LOCATIONS)),
-    },
-    "mlflow": {"tracking_uri": OPT_STR, "experiment_name": STR, "artifact_location": OPT_STR},
-    "preset": ANY,
-    "agent": {
-        "name": STR,
-        "replay": {
-            "capacity": POSITIVE_INT,
-            "nstep": POSITIVE_INT,
-            "discount": UNIT_FLOAT,
-            "batch_size": POSITIVE_INT,
-        },
-        "loop": {"num_seed_frames": NON_NEGATIVE_INT, "update_every_steps": POSITIVE_INT},
-        "model": ANY,  # checked against the agent class below
-    },
-    "task": {
-        "name": STR,
-        "action_repeat": POSITIVE_INT,
-        "camera_id": NON_NEGATIVE_INT,
-        "num_train_frames": POSITIVE_INT,
-        "stddev_schedule": {"init": POSITIVE_FLOAT, "final": POSITIVE_FLOAT, "duration_steps": POSITIVE_INT},
-    },
-}
-
-# Ranges for agent hyperparameters, by keyword name, wherever an agent uses them.
-MODEL_RULES: dict[str, Rule] = {
-    "lr": POSITIVE_FLOAT,
-    "aug_lr": POSITIVE_FLOAT,
-    "alpha_lr": POSITIVE_FLOAT,
-    "feature_dim": POSITIVE_INT,
-    "hidden_dim": POSITIVE_INT,
-    "similarity_dim": POSITIVE_INT,
-    "critic_target_tau": UNIT_FLOAT,
-    "encoder_target_tau": UNIT_FLOAT,
-    "momentum_tau": UNIT_FLOAT,
-    "stddev_clip": POSITIVE_FLOAT,
-    "num_expl_steps": NON_NEGATIVE_INT,
-    "shift_pad": NON_NEGATIVE_INT,
-    "sigma_init": POSITIVE_FLOAT,
-    "num_views": POSITIVE_INT,
-    "alpha": Rule((int, float), lambda v: v >= 0, "a number >= 0"),
-    "lam": Rule((int, float), lambda v: v >= 0, "a number >= 0"),
-    "view_mixing": Rule(
-        (str,), lambda v: v in ("features", "per_view_norm"), "'features' or 'per_view_norm'"
-    ),
-    "aug_optimizer": Rule((str,), lambda v: v in ("sgd", "adam"), "'sgd' or 'adam'"),
-    "batchstats_ref_rate": Rule((int, float), lambda v: 0 < v <= 1, "a number in (0, 1]"),
-    "update_bn_mode": Rule((str,), lambda v: v in ("train", "eval"), "'train' or 'eval'"),
-    "log_every_frames": POSITIVE_INT,
-    "critic_target_update_every_steps": POSITIVE_INT,
-    "actor_update_every_steps": POSITIVE_INT,
-    "init_temperature": POSITIVE_FLOAT,
-}
-
-
-def _type_ok(value: Any, rule: Rule) -> bool:
-    if rule.types == (object,):
+def type_ok(value: Any, annotation: Any) -> bool:
+    """Does ``value`` (from YAML: dict, list, str, int, float, bool, None) have the annotated type?"""
+    if annotation is Any or annotation is inspect.Parameter.empty:
         return True
-    if isinstance(value, bool) and bool not in rule.types:
-        return False  # true/false is not an integer here
-    return isinstance(value, rule.types)
+    origin, args = typing.get_origin(annotation), typing.get_args(annotation)
+    if origin in (typing.Union, types.UnionType):
+        return any(type_ok(value, a) for a in args)
+    if annotation is type(None):
+        return value is None
+    if annotation is bool:
+        return isinstance(value, bool)
+    if annotation is int:
+        return _is_int(value)
+    if annotation is float:
+        return _is_int(value) or isinstance(value, float)
+    if annotation is str:
+        return isinstance(value, str)
+    if annotation is dict or origin is dict or dataclasses.is_dataclass(annotation):
+        return isinstance(value, dict)
+    if origin in (tuple, list) or annotation in (tuple, list):
+        if not isinstance(value, (list, tuple)):
+            return False
+        if origin is tuple and args and args[-1] is not Ellipsis:
+            return len(value) == len(args) and all(type_ok(v, a) for v, a in zip(value, args, strict=True))
+        return all(type_ok(v, args[0]) for v in value) if args else True
+    return isinstance(value, annotation) if isinstance(annotation, type) else True
 
 
-def _describe(rule: Rule) -> str:
-    return rule.allowed or " or ".join(t.__name__ for t in rule.types)
+def describe(annotation: Any) -> str:
+    """What a type annotation allows, in words."""
+    origin, args = typing.get_origin(annotation), typing.get_args(annotation)
+    if origin in (typing.Union, types.UnionType):
+        return " or ".join(describe(a) for a in args)
+    if origin is tuple and args and args[-1] is not Ellipsis:
+        return f"a list of {len(args)} ({', '.join(describe(a) for a in args)})"
+    if origin in (tuple, list) or annotation in (tuple, list):
+        return "a list"
+    if annotation is dict or origin is dict or dataclasses.is_dataclass(annotation):
+        return "a mapping"
+    names = {bool: "true or false", int: "an integer", float: "a number", str: "a string", type(None): "null"}
+    return names.get(annotation, getattr(annotation, "__name__", str(annotation)))
 
 
-def _check_tree(node: Any, schema: dict[str, Any], prefix: str, errors: list[str]) -> None:
+def _check_value(name: str, value: Any, annotation: Any, allowed: Allowed | None, errors: list[str]) -> None:
+    if not type_ok(value, annotation):
+        errors.append(f"{name}={value!r}: allowed {allowed.text if allowed else describe(annotation)}")
+    elif allowed is not None and not allowed.check(value):
+        errors.append(f"{name}={value!r}: allowed {allowed.text}")
+
+
+def check_mapping(node: Any, schema: type, prefix: str, errors: list[str]) -> None:
+    """Check ``node`` against the dataclass ``schema``: unknown and missing keys, types, ranges."""
     if not isinstance(node, dict):
-        errors.append(f"{prefix.rstrip('.')}: expected a mapping, got {node!r}")
+        errors.append(f"{prefix.rstrip('.')}={node!r}: allowed a mapping")
         return
+    hints = typing.get_type_hints(schema)
+    fields = {f.name: f for f in dataclasses.fields(schema)}
     for key in node:
-        if key not in schema:
-            allowed = ", ".join(sorted(schema))
-            errors.append(f"{prefix}{key}: unknown key (allowed here: {allowed})")
-    for key, rule in schema.items():
-        name = f"{prefix}{key}"
+        if key not in fields:
+            errors.append(f"{prefix}{key}: unknown key (allowed here: {', '.join(sorted(fields))})")
+    for key, f in fields.items():
+        name, annotation = f"{prefix}{key}", hints[key]
         if key not in node:
-            if key != "preset":
+            if not f.metadata.get("optional"):
                 errors.append(f"{name}: missing")
-            continue
-        value = node[key]
-        if isinstance(rule, dict):
-            _check_tree(value, rule, f"{name}.", errors)
-        elif not _type_ok(value, rule) or not rule.check(value):
-            errors.append(f"{name}={value!r}: allowed {_describe(rule)}")
+        elif dataclasses.is_dataclass(annotation):
+            check_mapping(node[key], annotation, f"{name}.", errors)
+        else:
+            _check_value(name, node[key], annotation, f.metadata.get("allowed"), errors)
 
 
 def _agent_class(target: Any) -> type | None:
@@ -184,64 +128,196 @@ def _check_model(model: Any, errors: list[str]) -> None:
         errors.append(f"agent.model._target_={model['_target_']!r}: not an importable agent class")
         return
     params = inspect.signature(cls.__init__).parameters
+    hints = typing.get_type_hints(cls.__init__)
     supplied_by_train = {"self", "obs_shape", "action_shape"}
     for key, value in model.items():
         if key == "_target_":
             continue
+        name = f"agent.model.{key}"
         if key not in params:
             allowed = ", ".join(p for p in params if p not in supplied_by_train)
-            errors.append(f"agent.model.{key}: unknown key for {cls.__name__} (allowed: {allowed})")
-        elif key in MODEL_RULES:
-            rule = MODEL_RULES[key]
-            if not _type_ok(value, rule) or not rule.check(value):
-                errors.append(f"agent.model.{key}={value!r}: allowed {_describe(rule)}")
+            errors.append(f"{name}: unknown key for {cls.__name__} (allowed: {allowed})")
+        elif key in MODEL_MAPPINGS and isinstance(value, dict):
+            check_mapping(value, MODEL_MAPPINGS[key], f"{name}.", errors)
+        else:
+            _check_value(name, value, hints.get(key, Any), MODEL_RANGES.get(key), errors)
     for name, p in params.items():
         if name not in supplied_by_train and p.default is inspect.Parameter.empty and name not in model:
             errors.append(f"agent.model.{name}: missing (required by {cls.__name__})")
 
 
-def _check_cross(cfg: dict[str, Any], errors: list[str]) -> None:
-    """Constraints between keys: units, divisibility, task and camera."""
-    task, agent = cfg.get("task", {}), cfg.get("agent", {})
-    repeat = task.get("action_repeat")
-    if not isinstance(repeat, int) or isinstance(repeat, bool) or repeat <= 0:
-        return
+def _ints(*values: Any) -> bool:
+    return all(_is_int(v) for v in values)
+
+
+def _check_units(cfg: dict[str, Any], repeat: int, errors: list[str]) -> None:
+    task, agent = cfg["task"], cfg["agent"]
     frame_keys = {
         "task.num_train_frames": task.get("num_train_frames"),
         "eval_every_frames": cfg.get("eval_every_frames"),
-        "agent.loop.num_seed_frames": agent.get("loop", {}).get("num_seed_frames"),
+        "agent.loop.num_seed_frames": agent["loop"].get("num_seed_frames"),
         "checkpoint.every_frames": cfg.get("checkpoint", {}).get("every_frames"),
     }
     for key, value in frame_keys.items():
-        if isinstance(value, int) and not isinstance(value, bool) and value % repeat:
+        if _is_int(value) and value % repeat:
             errors.append(
                 f"{key}={value}: must be a multiple of task.action_repeat={repeat} "
                 f"(one env step = {repeat} frames)"
             )
-    replay = agent.get("replay", {})
-    capacity, batch = replay.get("capacity"), replay.get("batch_size")
-    if isinstance(capacity, int) and isinstance(batch, int) and capacity < batch:
-        errors.append(f"agent.replay.capacity={capacity}: must be >= agent.replay.batch_size={batch}")
-    budget, seed_frames = task.get("num_train_frames"), agent.get("loop", {}).get("num_seed_frames")
-    if isinstance(budget, int) and isinstance(seed_frames, int) and seed_frames >= budget:
+
+
+def _check_budget(cfg: dict[str, Any], errors: list[str]) -> None:
+    """Seed frames, cadences and the capacity against the frame budget."""
+    task, agent = cfg["task"], cfg["agent"]
+    budget, seed_frames = task.get("num_train_frames"), agent["loop"].get("num_seed_frames")
+    if not _ints(budget):
+        return
+    if _is_int(seed_frames) and seed_frames >= budget:
         errors.append(
             f"agent.loop.num_seed_frames={seed_frames}: must be < task.num_train_frames={budget} "
             "(no update would run)"
         )
-    name = task.get("name")
-    if isinstance(name, str):
-        from shiftnorm.envs.dmc import PAPER_TASKS, num_cameras, split_task_name
+    cadences = {
+        "eval_every_frames": (
+            cfg.get("eval_every_frames"),
+            "only the untrained policy at frame 0 would be evaluated; 0 switches evaluation off",
+        ),
+        "checkpoint.every_frames": (
+            cfg.get("checkpoint", {}).get("every_frames"),
+            "no periodic checkpoint would be written; 0 means only on a stop signal",
+        ),
+        "log_every_frames": (cfg.get("log_every_frames"), "no train/* metric would be logged"),
+    }
+    for key, (value, consequence) in cadences.items():
+        if _is_int(value) and value > budget:
+            errors.append(
+                f"{key}={value}: above task.num_train_frames={budget}, so {consequence} "
+                f"(allowed: at most the budget)"
+            )
+    replay = agent["replay"]
+    capacity, batch = replay.get("capacity"), replay.get("batch_size")
+    if _ints(capacity, batch) and capacity < batch:
+        errors.append(f"agent.replay.capacity={capacity}: must be >= agent.replay.batch_size={batch}")
 
-        try:
-            split_task_name(name)
-        except ValueError:
-            errors.append(f"task.name={name!r}: unknown task (paper tasks: {', '.join(PAPER_TASKS)})")
-            return
-        camera = task.get("camera_id")
-        if isinstance(camera, int) and not isinstance(camera, bool):
-            ncam = num_cameras(name)
-            if not 0 <= camera < ncam:
-                errors.append(f"task.camera_id={camera}: {name} has cameras 0..{ncam - 1}")
+
+def steps_at_first_update(num_seed_frames: int, update_every_steps: int, action_repeat: int) -> int:
+    """Env steps in the replay when the stream yields its first batch (``OnlineStream.__iter__``):
+    steps come in blocks of ``update_every_steps``, and a block that starts at or after the seed
+    frames ends with an update."""
+    block_frames = update_every_steps * action_repeat
+    first_block = math.ceil(num_seed_frames / block_frames)
+    return (first_block + 1) * update_every_steps
+
+
+def min_seed_frames(nstep: int, update_every_steps: int, action_repeat: int) -> int:
+    """The fewest seed frames (a multiple of the action repeat) whose first update can draw an
+    ``nstep`` transition: the replay then holds at least ``nstep`` steps of the first episode."""
+    frames = 0
+    while steps_at_first_update(frames, update_every_steps, action_repeat) < nstep:
+        frames += action_repeat
+    return frames
+
+
+def _check_first_update(cfg: dict[str, Any], repeat: int, errors: list[str]) -> None:
+    """The first update must find an n-step transition: p + nstep within the first episode."""
+    loop, nstep = cfg["agent"]["loop"], cfg["agent"]["replay"].get("nstep")
+    seed_frames, every = loop.get("num_seed_frames"), loop.get("update_every_steps")
+    if not _ints(seed_frames, every, nstep) or seed_frames < 0 or every <= 0 or nstep <= 0:
+        return
+    episode_steps = DMC_EPISODE_FRAMES // repeat
+    if nstep > episode_steps:
+        errors.append(
+            f"agent.replay.nstep={nstep}: longer than an episode ({episode_steps} env steps at "
+            f"task.action_repeat={repeat}); allowed: at most {episode_steps}"
+        )
+        return
+    steps = steps_at_first_update(seed_frames, every, repeat)
+    if steps < nstep:
+        errors.append(
+            f"agent.loop.num_seed_frames={seed_frames}: the first update comes after {steps} env steps, too "
+            f"few for a {nstep}-step transition (agent.replay.nstep); allowed: at least "
+            f"{min_seed_frames(nstep, every, repeat)} frames"
+        )
+
+
+def available_memory(frames_on: str, accelerator: str) -> tuple[int, str] | None:
+    """Bytes free where the replay's frames will live, and a name for that place (None: unknown)."""
+    if frames_on == "device" and accelerator in ("auto", "gpu", "cuda"):
+        import torch
+
+        if torch.cuda.is_available():
+            return torch.cuda.mem_get_info()[0], "the GPU"
+    free = None
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                free = int(line.split()[1]) * 1024
+    except OSError:
+        return None
+    try:  # a cgroup v2 limit (SLURM --mem, docker --memory) is what the job may really use
+        limit = Path("/sys/fs/cgroup/memory.max").read_text().strip()
+        if limit != "max":
+            used = int(Path("/sys/fs/cgroup/memory.current").read_text())
+            free = min(free, int(limit) - used) if free is not None else int(limit) - used
+    except (OSError, ValueError):
+        pass
+    return (free, "this machine") if free is not None else None
+
+
+def _check_replay_memory(cfg: dict[str, Any], repeat: int, errors: list[str]) -> None:
+    """The frames the run will store (capacity, or the whole budget if smaller) must fit in memory."""
+    capacity, size = cfg["agent"]["replay"].get("capacity"), cfg["env"].get("image_size")
+    budget = cfg["task"].get("num_train_frames")
+    if not _ints(capacity, size, budget) or capacity <= 0:
+        return
+    steps = budget // repeat
+    stored = min(capacity, steps + math.ceil(steps / max(DMC_EPISODE_FRAMES // repeat, 1)))  # + resets
+    frame_bytes = 3 * size * size
+    perf, trainer = cfg.get("perf", {}), cfg.get("trainer", {})
+    free = available_memory(str(perf.get("replay_frames")), str(trainer.get("accelerator")))
+    if free is None or stored * frame_bytes <= free[0]:
+        return
+    gib = 2**30
+    errors.append(
+        f"agent.replay.capacity={capacity}: the replay's frames would take {stored * frame_bytes / gib:.1f} "
+        f"GiB ({stored} steps x 3x{size}x{size} bytes) but {free[1]} has {free[0] / gib:.1f} GiB free; "
+        f"allowed: at most {free[0] // frame_bytes} steps at env.image_size={size}"
+    )
+
+
+def _check_task(task: dict[str, Any], errors: list[str]) -> None:
+    name = task.get("name")
+    if not isinstance(name, str):
+        return
+    from shiftnorm.envs.dmc import PAPER_TASKS, num_cameras, split_task_name
+
+    try:
+        split_task_name(name)
+    except ValueError:
+        errors.append(f"task.name={name!r}: unknown task (paper tasks: {', '.join(PAPER_TASKS)})")
+        return
+    camera = task.get("camera_id")
+    if _is_int(camera):
+        ncam = num_cameras(name)
+        if not 0 <= camera < ncam:
+            errors.append(f"task.camera_id={camera}: {name} has cameras 0..{ncam - 1}")
+
+
+def _check_cross(cfg: dict[str, Any], errors: list[str]) -> None:
+    """Constraints between keys (units, budget, first update, memory), once each key's type is right."""
+    task, agent = cfg.get("task"), cfg.get("agent")
+    if not isinstance(task, dict) or not isinstance(agent, dict):
+        return
+    if not isinstance(agent.get("loop"), dict) or not isinstance(agent.get("replay"), dict):
+        return
+    repeat = task.get("action_repeat")
+    if _is_int(repeat) and repeat > 0:
+        _check_units(cfg, repeat, errors)
+        _check_first_update(cfg, repeat, errors)
+        if isinstance(cfg.get("env"), dict):
+            _check_replay_memory(cfg, repeat, errors)
+    _check_budget(cfg, errors)
+    _check_task(task, errors)
 
 
 def validate(cfg: DictConfig) -> None:
@@ -254,8 +330,9 @@ def validate(cfg: DictConfig) -> None:
             [f"config: cannot resolve ({exc.__class__.__name__}: {exc})".splitlines()[0]]
         ) from None
     assert isinstance(container, dict)
-    _check_tree(container, SCHEMA, "", errors)
-    _check_model(container.get("agent", {}).get("model"), errors)
+    check_mapping(container, TrainConfig, "", errors)
+    agent = container.get("agent")
+    _check_model(agent.get("model") if isinstance(agent, dict) else None, errors)
     _check_cross(container, errors)
     if errors:
         raise ConfigError(errors)

@@ -14,3 +14,6 @@ PAPER_TASKS = (
 )
 
 PAPER_AGENTS = ("shiftnorm", "drqv2", "sac", "ddpg")  # Table 2
+
+# Every suite task's time limit, in frames (so a return is at most 1000, one reward <= 1 per frame)
+DMC_EPISODE_FRAMES = 1000

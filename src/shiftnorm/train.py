@@ -19,6 +19,7 @@ from typing import Any
 import hydra
 import lightning as L
 import torch
+from hydra.errors import ConfigCompositionException, OverrideParseException
 from lightning.pytorch.loggers import MLFlowLogger
 from omegaconf import DictConfig, OmegaConf
 
@@ -40,6 +41,7 @@ from shiftnorm.progress import FrameProgressBar
 from shiftnorm.replay.archive import ReplayArchive
 from shiftnorm.replay.sampler import NStepSampler
 from shiftnorm.replay.storage import FrameRingStorage
+from shiftnorm.schema import register as register_schema
 from shiftnorm.stopping import ReclaimSignals, StopOnSignal
 from shiftnorm.tracking import check_tracking_server, flatten, log_config, make_logger, resolve_tracking_uri
 
@@ -290,12 +292,30 @@ def run(cfg: DictConfig, launch_dir: Path) -> Outcome:
     return train(cfg, launch_dir / cfg.run_dir, launch_dir, resume_from)
 
 
+register_schema()  # conf/config.yaml's first default, read when Hydra composes
+
+
 @hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")
-def main(cfg: DictConfig) -> None:
+def train_from_hydra(cfg: DictConfig) -> None:
     torch.set_float32_matmul_precision("high")
     outcome = run(cfg, Path.cwd())
     if outcome.exit_code:
         sys.exit(outcome.exit_code)
+
+
+def main() -> None:
+    """``shiftnorm-train``: Hydra composes (its own message for an unknown agent/task name or a
+    malformed override), then ``run``. A config Hydra cannot compose is bad input: exit 2, as
+    ``run``'s validation, not Hydra's 1; nothing has been written then."""
+    try:
+        train_from_hydra()
+    except SystemExit as exc:
+        # Hydra reports the error, then exits 1 from inside its handler: the error is the context
+        if exc.code == 1 and isinstance(
+            exc.__context__, (ConfigCompositionException, OverrideParseException)
+        ):
+            _fail("Hydra could not compose the config (above); nothing was written")
+        raise
 
 
 if __name__ == "__main__":

@@ -8,10 +8,9 @@ from typing import Any
 from omegaconf import OmegaConf
 
 from shiftnorm.conf import CONF_DIR, compose_config
-from shiftnorm.paper import PAPER_AGENTS
+from shiftnorm.paper import DMC_EPISODE_FRAMES, PAPER_AGENTS
 
 PAPER_SEEDS = 5  # F.1
-DMC_EPISODE_FRAMES = 1000  # every suite task's time limit, in frames
 
 
 def project_grid(e2e: dict[str, Any], env: dict[str, Any] | None) -> dict[str, Any]:
