@@ -91,21 +91,17 @@ RUN --mount=type=bind,source=pyproject.toml,target=/tmp/build/pyproject.toml \
  && sh /tmp/build/pip-install.sh -r /tmp/build-requirements.txt \
  && rm /tmp/build-requirements.txt
 
-# The project itself, editable: shiftnorm.train finds its Hydra configs at <src>/../conf, so conf/
-# stays next to src/ in /opt/shiftnorm. The editable install (a .pth naming /opt/shiftnorm/src, and
-# the console scripts) is made against a stub package; the real code is copied over it afterwards.
-WORKDIR /opt/shiftnorm
-COPY pyproject.toml README.md ./
+# The project itself, a regular (non-editable) install, as `pip install .` makes it: setup.py ships
+# conf/ inside the package (shiftnorm/_conf), so nothing of the source tree is kept in the image.
+COPY pyproject.toml setup.py MANIFEST.in README.md /tmp/shiftnorm/
+COPY conf /tmp/shiftnorm/conf
+COPY src /tmp/shiftnorm/src
 RUN --mount=type=bind,source=docker/pip-install.sh,target=/tmp/build/pip-install.sh \
     --mount=type=bind,source=docker/wheels,target=/wheels \
     --mount=type=cache,target=/root/.cache/pip,sharing=locked \
-    mkdir -p src/shiftnorm \
- && touch src/shiftnorm/__init__.py \
- && sh /tmp/build/pip-install.sh --no-deps -e /opt/shiftnorm \
- && rm -rf src/shiftnorm
-COPY conf ./conf
-COPY src ./src
-RUN python3 -m compileall -q src \
+    sh /tmp/build/pip-install.sh --no-deps /tmp/shiftnorm \
+ && rm -rf /tmp/shiftnorm \
+ && cd / \
  && shiftnorm-train --help > /dev/null
 
 COPY docker/entrypoint.sh /usr/local/bin/shiftnorm-entrypoint

@@ -48,16 +48,20 @@ def test_runtime_settings():
     assert instructions("CMD") == ['["shiftnorm-train", "--help"]']
 
 
-def test_editable_install_keeps_conf_next_to_src():
-    # shiftnorm.train finds its Hydra configs at <src>/../conf.
-    assert "-e /opt/shiftnorm" in DOCKERFILE
-    assert "WORKDIR /opt/shiftnorm" in DOCKERFILE
-    assert "COPY conf ./conf" in DOCKERFILE and "COPY src ./src" in DOCKERFILE
+def test_regular_install_ships_conf_inside_the_package():
+    # setup.py copies conf/ into the wheel as shiftnorm/_conf: no source tree is needed at run time
+    pip_lines = [line for line in DOCKERFILE.splitlines() if "pip-install.sh" in line and line.strip().startswith("sh ")]
+    assert pip_lines and all(" -e " not in line for line in pip_lines)
+    assert "--no-deps /tmp/shiftnorm" in DOCKERFILE
+    assert "COPY pyproject.toml setup.py MANIFEST.in README.md /tmp/shiftnorm/" in DOCKERFILE
+    assert "rm -rf /tmp/shiftnorm" in DOCKERFILE  # the sources leave the image
+    # the help composes the config, so it proves the packaged conf/ is found from outside a source tree
+    assert "cd / \\\n && shiftnorm-train --help" in DOCKERFILE
 
 
 def test_build_context_has_what_the_dockerfile_uses():
     ignore = (ROOT / ".dockerignore").read_text().split()
-    for path in ["pyproject.toml", "README.md", "conf/", "src/", "docker/"]:
+    for path in ["pyproject.toml", "setup.py", "MANIFEST.in", "README.md", "conf/", "src/", "docker/"]:
         assert f"!{path}" in ignore
     for source in re.findall(r"source=([\w./-]+)", DOCKERFILE):
         assert (ROOT / source).exists(), source

@@ -91,6 +91,7 @@ TINY_TRAIN = {
     "eval_every_frames": 500,
     "num_eval_episodes": 1,
     "log_every_frames": 100,
+    "checkpoint": {"every_frames": 0},  # only on a stop (the default 100k would never trigger)
 }
 
 
