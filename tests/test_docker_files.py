@@ -65,9 +65,15 @@ def test_build_context_has_what_the_dockerfile_uses():
         assert f"!{path}" in ignore
     for source in re.findall(r"source=([\w./-]+)", DOCKERFILE):
         assert (ROOT / source).exists(), source
+    # the smoke build copies a context folder: it must hold every top-level path the Dockerfile reads
+    (copied,) = re.findall(r"^for f in (.+); do$", (ROOT / "scripts/docker/build_image.sh").read_text(), re.M)
+    sources = re.findall(r"source=([\w./-]+)", DOCKERFILE)
     for line in instructions("COPY"):
         for source in line.split()[:-1]:
             assert (ROOT / source).exists(), source
+            sources.append(source)
+    for source in sources:
+        assert source.split("/")[0] in copied.split(), source
 
 
 def run_entrypoint(tmp_path: Path, *args: str) -> str:

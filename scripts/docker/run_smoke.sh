@@ -22,7 +22,7 @@ CONTAINER=${SMOKE_CONTAINER:-shiftnorm-smoke-$$}
 TRAIN_ARGS=(
     preset=quick task.num_train_frames=800 agent.loop.num_seed_frames=400 agent.replay.batch_size=8
     agent.replay.capacity=5000 agent.model.hidden_dim=32 agent.model.feature_dim=16
-    agent.model.num_expl_steps=50 eval_every_frames=100000 num_eval_episodes=1 "$@"
+    agent.model.num_expl_steps=50 eval_every_frames=800 num_eval_episodes=1 "$@"
 )
 
 image_user
