@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -80,7 +81,36 @@ def uninterrupted(tmp_path_factory):
     proc = cli(root)
     out, _ = proc.communicate(timeout=900)
     assert proc.returncode == 0, out
+    UNINTERRUPTED_OUTPUT.append(out)
     return metrics_by_step(root)
+
+
+UNINTERRUPTED_OUTPUT: list[str] = []  # what the uninterrupted run printed (stdout and stderr)
+
+
+def test_a_run_prints_one_bar_no_library_chatter_and_one_summary_line(uninterrupted):
+    (out,) = UNINTERRUPTED_OUTPUT
+    for chatter in (
+        "Training:",
+        "Epoch 0",
+        "GPU available",
+        "TPU available",
+        "Tip:",
+        "LeafSpec",
+        "max_epochs",
+        "weights_only",
+        "Creating initial MLflow database",
+        "Using bfloat16",
+    ):
+        assert chatter not in out, chatter
+    assert re.search(r"DrQV2 \[(seed|train)\]", out)  # the one bar, named by the agent, with its phase
+    assert re.search(
+        r"DrQV2 on cartpole_swingup, seed 1: 2000 frames \(1000 env steps at action repeat 2", out
+    )
+    (summary,) = [line for line in out.splitlines() if "FINISHED at 2000/2000 frames after" in line]
+    assert re.search(
+        r"\(\d+\.\d frames/s\); last eval return \d+\.\d, last train return \d+\.\d; MLflow run", summary
+    )
 
 
 def test_sigkill_then_resume_matches_uninterrupted_run(uninterrupted, tmp_path):
@@ -117,6 +147,7 @@ def test_sigterm_checkpoints_and_marks_the_run_killed(tmp_path):
     proc.send_signal(signal.SIGTERM)
     out, _ = proc.communicate(timeout=300)
     assert proc.returncode == 128 + signal.SIGTERM, out
+    assert re.search(r"KILLED at \d+/2000 frames after", out)  # the summary line of a stopped run
     (run_dir,) = (tmp_path / "checkpoints" / RUN).iterdir()
     ckpts = sorted(run_dir.glob("frame-*.ckpt"))
     assert len(ckpts) == 1 and int(ckpts[0].stem.split("-")[1]) % 1000 == 0  # at an episode end

@@ -12,6 +12,7 @@ import logging
 import signal
 import sys
 import threading
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -37,7 +38,7 @@ from shiftnorm.conf import CONF_DIR
 from shiftnorm.config import ConfigError, validate
 from shiftnorm.data.stream import OnlineStream
 from shiftnorm.envs.dmc import DMCPixels, RenderEffects
-from shiftnorm.progress import FrameProgressBar
+from shiftnorm.progress import FrameProgressBar, quiet_library_output, summary_line
 from shiftnorm.replay.archive import ReplayArchive
 from shiftnorm.replay.sampler import NStepSampler
 from shiftnorm.replay.storage import FrameRingStorage
@@ -167,12 +168,25 @@ def train(cfg: DictConfig, run_dir: Path, launch_dir: Path, resume_from: Path | 
         ckpt_dir, stream, cfg.checkpoint.every_frames, cfg.checkpoint.keep_last, run_id, stop, _flat(cfg)
     )
     signals = StopOnSignal(stop)
-    trainer = _make_trainer(cfg, run_dir, logger, [checkpointer, ReclaimSignals(signals)])
-    if not saved:
-        log.info(
-            "collecting %d seed frames (and the frame-0 evaluation) before the first update",
-            cfg.agent.loop.num_seed_frames,
-        )
+    bar = FrameProgressBar(cfg.task.num_train_frames, stream)
+    trainer = _make_trainer(cfg, run_dir, logger, [bar, checkpointer, ReclaimSignals(signals)])
+    uri = resolve_tracking_uri(cfg.mlflow.tracking_uri, launch_dir)
+    log.info(
+        "%s on %s, seed %d: %d frames (%d env steps at action repeat %d; no updates in the first %d), "
+        "%s, precision %s; MLflow run %s in %s",
+        agent.__class__.__name__,
+        cfg.task.name,
+        cfg.seed,
+        cfg.task.num_train_frames,
+        cfg.task.num_train_frames // cfg.task.action_repeat,
+        cfg.task.action_repeat,
+        cfg.agent.loop.num_seed_frames,
+        accelerator_device(cfg.trainer.accelerator),
+        cfg.trainer.precision,
+        run_id,
+        uri,
+    )
+    started, start_frames = time.perf_counter(), saved["frames"] if saved else 0
     status, exit_code, error = _fit(trainer, agent, stream, resume_from, signals, logger, ckpt_dir)
     if status == "FINISHED":
         final = ckpt_dir / "final.ckpt"
@@ -180,9 +194,11 @@ def train(cfg: DictConfig, run_dir: Path, launch_dir: Path, resume_from: Path | 
         logger.experiment.log_artifact(run_id, str(final), artifact_path="checkpoints")
     logger.experiment.set_terminated(run_id, status)
     write_status(ckpt_dir, status, "" if error is None else repr(error))
-    uri = resolve_tracking_uri(cfg.mlflow.tracking_uri, launch_dir)
-    log.info("run %s %s at %d frames; MLflow store %s", run_id, status, stream.frames, uri)
-    log.info("browse it with: mlflow ui --backend-store-uri %s", uri)
+    wall_s = time.perf_counter() - started
+    line = summary_line(
+        status, stream.frames, cfg.task.num_train_frames, wall_s, stream.frames - start_frames, stream
+    )
+    log.info("%s; MLflow run %s, browse it with: mlflow ui --backend-store-uri %s", line, run_id, uri)
     logging.getLogger().removeHandler(file_log)
     file_log.close()
     signals.hand_over()  # a preempted submitit job: its handler requeues the job and exits here
@@ -218,7 +234,7 @@ def _make_trainer(cfg: DictConfig, run_dir: Path, logger: MLFlowLogger, callback
         devices=1,
         precision=cfg.trainer.precision,
         logger=logger,
-        callbacks=[FrameProgressBar(cfg.task.num_train_frames), *callbacks],
+        callbacks=callbacks,
         enable_checkpointing=False,
         enable_model_summary=False,
         default_root_dir=str(run_dir),
@@ -297,6 +313,7 @@ register_schema()  # conf/config.yaml's first default, read when Hydra composes
 
 @hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")
 def train_from_hydra(cfg: DictConfig) -> None:
+    quiet_library_output()
     torch.set_float32_matmul_precision("high")
     outcome = run(cfg, Path.cwd())
     if outcome.exit_code:

@@ -72,6 +72,11 @@ class OnlineStream(IterableDataset):
         self._persisted_until = 0  # replay positions below this are in the archive
         self._pending_episodes: list[EpisodeRecord] = []
         self._pending_evals: list[EvalRecord] = []
+        # For display only (the progress bar; not part of the state): progress(phase, frames) after
+        # every env step ("seed" or "train") and before every evaluation episode ("eval 2/10").
+        self.progress: Callable[[str, int], None] | None = None
+        self.last_train_return: float | None = None
+        self.last_eval_return: float | None = None
 
     @property
     def frames(self) -> int:
@@ -94,13 +99,16 @@ class OnlineStream(IterableDataset):
     def evaluate(self) -> EvalRecord:
         """Run ``num_eval_episodes`` with the deterministic policy on the eval env."""
         total_reward, total_steps = 0.0, 0
-        for _ in range(self.num_eval_episodes):
+        for episode in range(self.num_eval_episodes):
+            if self.progress is not None:
+                self.progress(f"eval {episode + 1}/{self.num_eval_episodes}", self.frames)
             ts = self.eval_env.reset()
             while not ts.last:
                 ts = self.eval_env.step(self.policy(ts.observation, self.env_steps, True))
                 total_reward += ts.reward
                 total_steps += 1
         n = self.num_eval_episodes
+        self.last_eval_return = total_reward / n
         return EvalRecord(self.frames, total_reward / n, total_steps * self.action_repeat / n, n)
 
     def _env_step(self) -> None:
@@ -117,8 +125,11 @@ class OnlineStream(IterableDataset):
                 EpisodeRecord(self.frames, self._episode_reward, self._episode_steps * self.action_repeat)
             )
             self._ts = None  # reset lazily, at the next step
+            self.last_train_return = self._episode_reward
         else:
             self._ts = ts
+        if self.progress is not None:
+            self.progress("seed" if self.frames <= self.num_seed_frames else "train", self.frames)
 
     def __iter__(self) -> Iterator[Batch]:
         if not self._started:  # a fresh run; a restored one continues where it was saved
