@@ -14,7 +14,7 @@ $(BIN)/shiftnorm-train: pyproject.toml
 
 install: $(BIN)/shiftnorm-train
 
-# A few-minute DrQ-v2 smoke run on CPU, tracked in ./mlflow.db. Extra Hydra overrides: make train ARGS="seed=2"
+# A DrQ-v2 smoke run on CPU (about 1.5 minutes on 2 cores), tracked in ./mlflow.db. Extra Hydra overrides: make train ARGS="seed=2"
 train: install
 	$(BIN)/shiftnorm-train preset=quick $(ARGS)
 	@echo "Runs are in ./mlflow.db; browse them with: $(BIN)/mlflow ui --backend-store-uri sqlite:///$(CURDIR)/mlflow.db"

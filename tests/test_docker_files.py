@@ -50,7 +50,11 @@ def test_runtime_settings():
 
 def test_regular_install_ships_conf_inside_the_package():
     # setup.py copies conf/ into the wheel as shiftnorm/_conf: no source tree is needed at run time
-    pip_lines = [line for line in DOCKERFILE.splitlines() if "pip-install.sh" in line and line.strip().startswith("sh ")]
+    pip_lines = [
+        line
+        for line in DOCKERFILE.splitlines()
+        if "pip-install.sh" in line and line.strip().startswith("sh ")
+    ]
     assert pip_lines and all(" -e " not in line for line in pip_lines)
     assert "--no-deps /tmp/shiftnorm" in DOCKERFILE
     assert "COPY pyproject.toml setup.py MANIFEST.in README.md /tmp/shiftnorm/" in DOCKERFILE

@@ -9,6 +9,7 @@ run's only bar: a Lightning ``ProgressBar`` callback, so Lightning adds none of 
 from __future__ import annotations
 
 import logging
+import os
 import sys
 import warnings
 from typing import IO, TYPE_CHECKING, Any
@@ -29,6 +30,9 @@ QUIET_WARNINGS = (r".*LeafSpec.*",)  # a deprecation inside Lightning's own pytr
 
 def quiet_library_output() -> None:
     """Silence library chatter below WARNING (their warnings and errors still print)."""
+    # MLflow sets its loggers' level when it is first imported (Lightning imports it lazily): say
+    # which level it is to set, unless the user did
+    os.environ.setdefault("MLFLOW_LOGGING_LEVEL", "WARNING")
     for name in QUIET_LOGGERS:
         logging.getLogger(name).setLevel(logging.WARNING)
     for message in QUIET_WARNINGS:
@@ -95,6 +99,7 @@ class FrameProgressBar(ProgressBar):
 
     def _close(self) -> None:
         if self.bar is not None:
+            self.show("end", self.stream.frames)  # the last returns, not those of the last redraw
             self.bar.close()
             self.bar = None
         self.stream.progress = None
