@@ -27,6 +27,7 @@ from shiftnorm.bench.printing import print_projection, print_report
 from shiftnorm.bench.projection import project_grid
 from shiftnorm.bench.recording import record_steps
 from shiftnorm.bench.replay import bench_replay
+from shiftnorm.bench.threads import bench_threads
 from shiftnorm.bench.trainer import quiet_lightning
 from shiftnorm.bench.update import bench_updates
 
@@ -65,6 +66,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--skip", default="", help="comma-separated sections to skip: env,replay,updates,e2e")
     p.add_argument("--json", default="runs/bench.json", help="where to write the results ('' to skip)")
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
+    p.add_argument(
+        "--wait-policy-check",
+        action="store_true",
+        help="also time OMP_WAIT_POLICY PASSIVE vs ACTIVE, alone and two processes at once (minutes)",
+    )
     return p.parse_args(argv)
 
 
@@ -100,6 +106,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             args.e2e_capacity,
         )  # fmt: skip
         result["projection"] = project_grid(result["e2e"], result.get("env"))
+    if args.wait_policy_check:
+        agent = agents[0]
+        result["threads"] = bench_threads(agent, args.task, args.batch_size, args.updates)
     result["load_after"] = [round(x, 2) for x in os.getloadavg()]
     return result
 

@@ -89,6 +89,30 @@ def print_e2e(e2e: dict[str, Any]) -> None:
     )
 
 
+def print_threads(th: dict[str, Any]) -> None:
+    print(
+        f"\nOMP_WAIT_POLICY, {th['agent']} fp32 at batch {th['batch_size']}: alone (quiet) and two identical "
+        f"processes at once (loaded); ratios to {th['baseline']}"
+    )
+    ok = [r for r in th["rows"] if r["status"] == "ok"]
+    print_table(
+        ["policy", "load", "s/update", "x", "e2e frames/s", "x"],
+        [
+            [
+                r["policy"],
+                r["load"],
+                r["seconds_per_update"],
+                r.get("seconds_per_update_ratio"),
+                r["e2e_frames_per_s"],
+                r.get("e2e_frames_per_s_ratio"),
+            ]
+            for r in ok
+        ],
+        ["", "", ".3f", ".2f", ".1f", ".2f"],
+        [([r["policy"], r["load"]], r["status"]) for r in th["rows"] if r["status"] != "ok"],
+    )
+
+
 def print_report(result: dict[str, Any]) -> None:
     """The machine and load, then every measured section of ``result``."""
     print_machine(result)
@@ -100,6 +124,8 @@ def print_report(result: dict[str, Any]) -> None:
         print_updates(result["updates"])
     if "e2e" in result:
         print_e2e(result["e2e"])
+    if "threads" in result:
+        print_threads(result["threads"])
 
 
 def print_projection(proj: dict[str, Any]) -> None:
