@@ -69,7 +69,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument(
         "--wait-policy-check",
         action="store_true",
-        help="also time OMP_WAIT_POLICY PASSIVE vs ACTIVE, alone and two processes at once (minutes)",
+        help="also time OMP_WAIT_POLICY PASSIVE, unset and ACTIVE, alone and two processes at once (minutes)",
     )
     return p.parse_args(argv)
 

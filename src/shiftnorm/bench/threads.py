@@ -2,8 +2,8 @@
 
 OpenMP reads ``OMP_WAIT_POLICY`` once, when the library starts, so each case is a fresh process:
 this bench's own update and end-to-end sections for one agent in fp32, run alone ("quiet") and as two
-identical processes at the same time ("loaded"), once with ``PASSIVE`` (shiftnorm's default: idle
-threads sleep) and once with ``ACTIVE`` (idle threads spin, OpenMP's throughput setting). A case's
+identical processes at the same time ("loaded"), with ``PASSIVE`` (shiftnorm's default: idle threads
+sleep), unset (GNU OpenMP's own default: spin for a while, then sleep) and ``ACTIVE`` (spin). A case's
 figure is the median over its processes; the ratios are against PASSIVE, quiet.
 """
 
@@ -20,7 +20,14 @@ from typing import Any
 
 log = logging.getLogger("shiftnorm.bench.threads")
 
-POLICIES = ("PASSIVE", "ACTIVE")
+# The settings compared, as the environment each case's processes get (other values removed).
+# unset: GNU OpenMP's own default (spin 300000 rounds, then sleep); GOMP_SPINCOUNT shortens the spin.
+POLICIES: dict[str, dict[str, str]] = {
+    "PASSIVE": {"OMP_WAIT_POLICY": "PASSIVE"},
+    "unset": {},
+    "ACTIVE": {"OMP_WAIT_POLICY": "ACTIVE"},
+    "spin 10k": {"GOMP_SPINCOUNT": "10000"},
+}
 LOADS = {"quiet": 1, "loaded": 2}  # processes at once
 
 
@@ -52,11 +59,12 @@ def bench_threads(agent: str, task: str, batch_size: int, updates: int) -> dict[
     """Seconds per update and end-to-end frames/s per (wait policy, load), with ratios to PASSIVE quiet."""
     rows = []
     with tempfile.TemporaryDirectory(prefix="shiftnorm-threads-") as tmp:
-        for policy in POLICIES:
+        for name, settings in POLICIES.items():
             for load, processes in LOADS.items():
-                env = {**os.environ, "OMP_WAIT_POLICY": policy}
-                outs = [Path(tmp) / f"{policy}-{load}-{i}.json" for i in range(processes)]
-                log.info("threads: OMP_WAIT_POLICY=%s, %s (%d process(es) at once)", policy, load, processes)
+                env = {k: v for k, v in os.environ.items() if k not in ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT")}
+                env |= settings
+                outs = [Path(tmp) / f"{name}-{load}-{i}.json" for i in range(processes)]
+                log.info("threads: %s, %s (%d process(es) at once)", name, load, processes)
                 procs = [
                     subprocess.Popen(
                         _child_command(agent, task, batch_size, updates, out),
@@ -70,14 +78,12 @@ def bench_threads(agent: str, task: str, batch_size: int, updates: int) -> dict[
                 errors = [p.communicate()[1] for p in procs]
                 failed = [e for p, e in zip(procs, errors, strict=True) if p.returncode]
                 if failed:
-                    rows.append(
-                        {"policy": policy, "load": load, "status": failed[0].strip().splitlines()[-1]}
-                    )
+                    rows.append({"policy": name, "load": load, "status": failed[0].strip().splitlines()[-1]})
                     continue
                 figures = [_figures(out) for out in outs]
                 rows.append(
                     {
-                        "policy": policy,
+                        "policy": name,
                         "load": load,
                         "status": "ok",
                         "processes": processes,
