@@ -1,6 +1,7 @@
 """``shiftnorm-train``: validate the config, build env/replay/stream/agent, fit, track in MLflow.
 
-Exit codes: 0 finished; 2 bad input (config, resume checkpoint, tracking server), nothing written;
+Exit codes: 0 finished; 2 bad input (a config Hydra cannot compose or that fails validation, resume
+checkpoint, tracking server), nothing written;
 1 the run failed (exception or a non-finite loss; the MLflow run is FAILED); 128 + signal number
 after SIGTERM/SIGINT or the preemption signal (shiftnorm.stopping: a checkpoint is written at the next
 episode end, the MLflow run is KILLED; a submitit job is then requeued by submitit's own handler).
