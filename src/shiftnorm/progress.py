@@ -11,6 +11,7 @@ from __future__ import annotations
 import logging
 import os
 import sys
+import time
 import warnings
 from typing import IO, TYPE_CHECKING, Any
 
@@ -54,6 +55,8 @@ class FrameProgressBar(ProgressBar):
         self.bar: tqdm | None = None
         self._enabled = True
         self._name = ""
+        self._shown_phase = ""
+        self._texts_at = 0.0  # when the description and postfix were last set
 
     def disable(self) -> None:
         self._enabled = False
@@ -76,6 +79,7 @@ class FrameProgressBar(ProgressBar):
             dynamic_ncols=interactive,
             smoothing=0.05,
         )
+        self._shown_phase = self._phase(self.stream.frames)
         self.stream.progress = self.show
 
     def _phase(self, frames: int) -> str:
@@ -86,11 +90,15 @@ class FrameProgressBar(ProgressBar):
         bar = self.bar
         if bar is None:
             return
+        changed = phase != self._shown_phase
+        if not changed and time.monotonic() - self._texts_at < bar.mininterval:
+            bar.update(frames - bar.n)  # called every env step: only count until a redraw is due
+            return
+        self._shown_phase, self._texts_at = phase, time.monotonic()
         desc = f"{self._name} [{phase}]"
         postfix = (
             f"train R {_fmt(self.stream.last_train_return)}, eval R {_fmt(self.stream.last_eval_return)}"
         )
-        changed = desc != bar.desc
         bar.set_description_str(desc, refresh=False)
         bar.set_postfix_str(postfix, refresh=False)
         bar.update(frames - bar.n)  # redraws at most every mininterval
