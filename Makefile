@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 ARGS ?=
 
-.PHONY: install train test lint format bench params repro report docker-smoke learn-check clean
+.PHONY: install train test lint format bench params repro report docker-smoke learn-check video-ui-check clean
 
 $(BIN)/shiftnorm-train: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -55,6 +55,11 @@ docker-smoke:
 # against conf/learn_check.yaml's thresholds (~1.5 h on 2 quiet CPU cores; docs/learning-check.md).
 learn-check: install
 	$(BIN)/shiftnorm-learn-check --work learn-check $(ARGS)
+
+# Does the installed MLflow UI play an evaluation video? Headless Chromium (apt-get install chromium
+# chromium-driver; pip install 'selenium<4.40'), not in CI.
+video-ui-check: install
+	$(BIN)/python scripts/video_ui_check.py $(ARGS)
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache

@@ -21,6 +21,7 @@ stages:
       - src/shiftnorm/data/batch.py
       - src/shiftnorm/data/stream.py
       - src/shiftnorm/envs
+      - src/shiftnorm/evaluation.py
       - src/shiftnorm/grid.py
       - src/shiftnorm/nets
       - src/shiftnorm/paper.py
@@ -31,6 +32,7 @@ stages:
       - src/shiftnorm/stopping.py
       - src/shiftnorm/tracking.py
       - src/shiftnorm/train.py
+      - src/shiftnorm/video.py
       - conf/config.yaml
       - conf/agent
       - conf/task
@@ -55,6 +57,7 @@ stages:
       - src/shiftnorm/grid.py
       - src/shiftnorm/paper.py
       - src/shiftnorm/report
+      - src/shiftnorm/video.py
       - results/${profile.name}
     params:
       - profile

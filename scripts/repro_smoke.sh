@@ -32,6 +32,13 @@ pngs = sorted(Path("report/figures").glob("*.png"))
 bad = [p for p in pngs if p.read_bytes()[:8] != b"\x89PNG\r\n\x1a\n"]
 assert pngs and not bad, f"not PNG files: {bad}"
 print(f"repro-smoke: {len(pngs)} PNG figures: {', '.join(p.name for p in pngs)}")
+# what a reader looks at: per (agent, task) a frame strip of the final evaluation video, and each
+# ShiftNorm run's return + shift figure, all linked from the page
+page = Path("report/README.md").read_text()
+for name in ("frames_drqv2-cartpole_swingup.png", "frames_shiftnorm-cartpole_swingup.png",
+             "shift_shiftnorm-cartpole_swingup-s1.png"):
+    assert Path("report/figures", name).is_file() and f"(figures/{name})" in page, f"{name} not shown"
+assert "[MLflow run](" in page, "no MLflow run link on the page"
 PY
 dvc metrics show | tee /tmp/repro-smoke-metrics.txt
 grep -q "final_eval_return" /tmp/repro-smoke-metrics.txt || { echo "repro-smoke: FAILED: no run metrics" >&2; exit 1; }

@@ -52,3 +52,16 @@ def tiny_run(launch: Path, overrides: list[str]):
     finally:
         mp.undo()
     return cfg, outcome, mlflow.MlflowClient(f"sqlite:///{launch}/mlflow.db")
+
+
+# The finished tiny DrQ-v2 run several modules read (test_train_e2e, test_eval_videos): evaluations
+# at frames 0 and 1000, each recording a video at a larger render size than the env's pixels.
+FINISHED_TINY = ["eval_every_frames=1000", "video.every_evals=1", "video.render_size=96"]
+
+
+@pytest.fixture(scope="session")
+def finished_tiny_run(tmp_path_factory):
+    """(cfg, Outcome, launch dir) of one real tiny run with FINISHED_TINY's overrides."""
+    launch = tmp_path_factory.mktemp("launch")
+    cfg, outcome, _ = tiny_run(launch, FINISHED_TINY)
+    return cfg, outcome, launch

@@ -112,3 +112,14 @@ def test_artifacts_on_the_volume(data_dir: Path, run: Run):
     checkpoints = {PurePosixPath(a.path).name for a in list_artifacts(artifact_uri=ckpts.as_uri())}
     assert "config.yaml" in top, f"no config.yaml among the run's artifacts {sorted(top)}"
     assert "final.ckpt" in checkpoints, f"no checkpoints/final.ckpt among {sorted(checkpoints)}"
+
+
+def test_evaluation_video_is_encoded_in_the_image(data_dir: Path, run: Run):
+    # The image's PyAV encoded the final evaluation's video; it decodes here to a whole episode.
+    from shiftnorm.video import decode_frames
+
+    host = data_dir / run.info.artifact_uri.removeprefix(f"file://{CONTAINER_DATA}/") / "videos"
+    videos = sorted(host.glob("step_*.mp4"))
+    assert videos, f"no videos/step_*.mp4 among the run's artifacts in {host}"
+    frames = decode_frames(videos[-1])
+    assert frames.shape[0] > 1 and frames.shape[-1] == 3, f"{videos[-1]} decodes to {frames.shape}"

@@ -471,3 +471,46 @@ def test_shift_figures_state_the_drift_the_optimizer_allows(tmp_path: Path) -> N
     assert "SGD at lr 2e-06: lr × gradient per update, no a-priori bound (99,000 updates)" in page
     assert page.count("largest observed range of μ, σ: 0.04 px") == 2
     assert is_png(out / "figures" / "shift_shiftnorm-walker_walk-s1.png")
+
+
+def test_frame_strips_of_the_final_videos_and_mlflow_links(tmp_path: Path) -> None:
+    """Per (agent, task) one strip from the first seed's newest video, with its MLflow run's link;
+    the strip's frames are the video's first, middle and last frames, in order."""
+    from shiftnorm.video import encode_mp4
+
+    params = write_params(tmp_path, ["drqv2", "shiftnorm"], ["cartpole_swingup"], [1, 2])
+    runs = tmp_path / "runs"
+    folders = {}
+    for agent in ("drqv2", "shiftnorm"):
+        for seed in (1, 2):
+            folder = write_run(runs, agent, "cartpole_swingup", seed, linear_evals(4000, 1000, seed))
+            metrics = json.loads((folder / "metrics.json").read_text())
+            (folder / "metrics.json").write_text(json.dumps({**metrics, "experiment_id": "7"}))
+            folders[agent, seed] = folder
+    # a flat-colour clip whose brightness rises frame by frame (0, 50, ..., 250)
+    clip = np.repeat(np.linspace(0, 250, 6).astype(np.uint8), 32 * 32 * 3).reshape(6, 32, 32, 3)
+    for agent, seed in (("drqv2", 2), ("shiftnorm", 1)):
+        videos = folders[agent, seed] / "run" / "videos"
+        encode_mp4(np.zeros_like(clip), videos / "step_2000.mp4", fps=10)  # an earlier evaluation's
+        encode_mp4(clip, videos / "step_4000.mp4", fps=10)
+    out = tmp_path / "report"
+    build_report(params, runs, out, reps=REPS)
+    page = (out / "README.md").read_text()
+    for agent, seed in (("drqv2", 2), ("shiftnorm", 1)):
+        assert (
+            f"![frames {agent}-cartpole_swingup-s{seed}](figures/frames_{agent}-cartpole_swingup.png)" in page
+        )
+        link = f"[MLflow run](http://127.0.0.1:5000/#/experiments/7/runs/id-{agent}-{seed})"
+        assert f"**{agent} on cartpole_swingup**: {agent}-cartpole_swingup-s{seed}, {link}" in page
+    strip = imread(out / "figures" / "frames_drqv2-cartpole_swingup.png")[..., :3]
+    # the six frames side by side: the middle row's brightness rises from left to right
+    row = strip[strip.shape[0] // 2]
+    dark, bright = row[: row.shape[0] // 6].mean(), row[-row.shape[0] // 6 :].mean()
+    assert bright > dark + 0.5  # imread scales to [0, 1]
+    # a report without videos says so and leaves no stale strip behind
+    for folder in folders.values():
+        for video in (folder / "run" / "videos").glob("*.mp4") if (folder / "run").is_dir() else []:
+            video.unlink()
+    build_report(params, runs, out, reps=REPS)
+    assert "No planned run has a final evaluation video" in (out / "README.md").read_text()
+    assert not list((out / "figures").glob("frames_*.png"))

@@ -11,13 +11,12 @@ from shiftnorm.agents.drqv2 import DrQV2
 from shiftnorm.agents.shiftnorm import ShiftNorm
 from shiftnorm.train import train
 
-from .conftest import TINY, compose_config, tiny_run
+from .conftest import TINY, compose_config
 
 
 @pytest.fixture(scope="module")
-def finished_run(tmp_path_factory):
-    launch = tmp_path_factory.mktemp("launch")
-    cfg, outcome, _ = tiny_run(launch, ["eval_every_frames=1000"])
+def finished_run(finished_tiny_run):
+    cfg, outcome, launch = finished_tiny_run
     return cfg, outcome.agent, outcome.run_id, launch
 
 

@@ -100,18 +100,20 @@ def resolve_resume(resume: str, root: Path) -> Path | None:
     return path
 
 
-def load_checkpoint_meta(path: Path) -> dict[str, Any]:
-    """The parts of a checkpoint needed before building anything; raises ValueError if unreadable."""
+def load_checkpoint_meta(path: Path, purpose: str = "resume") -> dict[str, Any]:
+    """The parts of a checkpoint needed before building anything; raises ValueError if unreadable.
+    ``purpose`` starts the error line (the key that named the file)."""
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as exc:  # any unreadable file is reported the same way
-        raise ValueError(f"resume: {path} is not a readable checkpoint ({exc.__class__.__name__})") from None
+        reason = exc.__class__.__name__
+        raise ValueError(f"{purpose}: {path} is not a readable checkpoint ({reason})") from None
     if not isinstance(ckpt, dict) or "callbacks" not in ckpt or "state_dict" not in ckpt:
-        raise ValueError(f"resume: {path} is not a shiftnorm training checkpoint")
+        raise ValueError(f"{purpose}: {path} is not a shiftnorm training checkpoint")
     for key, state in ckpt["callbacks"].items():
         if key.startswith("FrameCheckpointer"):
             return {"run_id": state["run_id"], "frames": state["frames"], "config": state["config"]}
-    raise ValueError(f"resume: {path} has no checkpointer state (not written by shiftnorm-train)")
+    raise ValueError(f"{purpose}: {path} has no checkpointer state (not written by shiftnorm-train)")
 
 
 def rng_state() -> dict[str, Any]:

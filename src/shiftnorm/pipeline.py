@@ -7,7 +7,7 @@
 - ``eval.csv``: ``frame,env_step,episode_reward``, one row per evaluation (``dvc plots show``);
 - ``shift.csv``: ``frame,mu_x,mu_y,sigma_x,sigma_y`` of the learned shift (header only for agents
   without one);
-- ``run/``: the run's log and composed config.
+- ``run/``: the run's log, composed config and evaluation videos (``videos/step_<frame>.mp4``).
 
 The profile comes from ``params.yaml``, never from ``conf/profile``: ``dvc repro`` does not compose
 (only ``dvc exp run`` does), so a Hydra app that composed the profile itself would silently ignore
@@ -34,6 +34,7 @@ from shiftnorm import grid
 from shiftnorm.conf import compose_config
 from shiftnorm.grid import PROFILE_KEYS, RESULTS_DIR, ProfileError, run_folder, run_name
 from shiftnorm.tracking import flatten, resolve_tracking_uri
+from shiftnorm.video import VIDEO_DIR, newest_video, video_frame
 
 SHIFT_SERIES = ("mu_x", "mu_y", "sigma_x", "sigma_y")  # logged as aug/<name> by agents with a learned shift
 
@@ -126,12 +127,35 @@ def export_run(client: Any, run_id: str, folder: Path, summary: dict[str, Any]) 
         ("frame", *SHIFT_SERIES),
         [(f, *(shift[n][f] for n in SHIFT_SERIES)) for f in frames],
     )
+    final_video_frame = export_final_video(client, run_id, folder)
     summary = {
         **summary,
+        "experiment_id": client.get_run(run_id).info.experiment_id,
         "final_eval_return": rows[-1][2] if rows else None,
         "final_eval_frame": rows[-1][0] if rows else None,
+        "final_video_frame": final_video_frame,
     }
     _atomic_write(folder / "metrics.json", json.dumps(summary, indent=2) + "\n")
+
+
+def export_final_video(client: Any, run_id: str, folder: Path) -> int | None:
+    """The frame of the run's newest evaluation video in ``run/videos/``; a run trained elsewhere
+    (``export_from_mlflow``) gets that one video downloaded from its MLflow run first."""
+    local = newest_video(folder / "run" / VIDEO_DIR)
+    if local is not None:
+        return local[0]
+    remote = {}
+    for artifact in client.list_artifacts(run_id, VIDEO_DIR):
+        frame = video_frame(Path(artifact.path).name)
+        if frame is not None:
+            remote[frame] = artifact.path
+    if not remote:
+        return None
+    frame = max(remote)
+    target = folder / "run" / VIDEO_DIR
+    target.mkdir(parents=True, exist_ok=True)
+    client.download_artifacts(run_id, remote[frame], str(folder / "run"))
+    return frame
 
 
 def export_from_mlflow(
@@ -213,8 +237,10 @@ def train_cell(params_path: Path, agent: str, task: str, seed: int, launch_dir: 
     import torch
     from mlflow.tracking import MlflowClient
 
+    from shiftnorm.progress import quiet_library_output
     from shiftnorm.train import run
 
+    quiet_library_output()
     profile = load_profile(params_path)
     cfg = training_config(profile, agent, task, seed)
     folder = run_folder(launch_dir / RESULTS_DIR, profile["name"], agent, task, seed)

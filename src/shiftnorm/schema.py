@@ -82,6 +82,18 @@ class CheckpointConfig:
 
 
 @dataclass(kw_only=True)
+class VideoConfig:
+    # One episode of an evaluation, as an MP4 artifact videos/step_<env frame>.mp4 (shiftnorm.video).
+    enabled: bool = True
+    # every Nth evaluation (the one at frame 0 is the 0th); 0: none
+    every_evals: int = setting(10, NON_NEGATIVE_INT)
+    final: bool = True  # and the run's last evaluation
+    # null: the env's own pixels (free); N: a second N x N render of each frame (costs rendering time,
+    # docs/benchmarks.md), the same episode and RNG streams
+    render_size: int | None = setting(None, Allowed(lambda v: v is None or v >= 16, "null or >= 16"))
+
+
+@dataclass(kw_only=True)
 class TrainerConfig:
     accelerator: str = setting(
         "auto", one_of(("auto", "cpu", "gpu", "cuda", "mps"), "auto, cpu, gpu, cuda or mps")
@@ -170,6 +182,7 @@ class TrainConfig:
     # every 10000 frames), so curves share DrQ-v2's frame axis. Ambiguous in the paper: override freely.
     eval_every_frames: int = setting(20_000, NON_NEGATIVE_INT)  # 0: no evaluation
     num_eval_episodes: int = setting(10, POSITIVE_INT)  # F.1
+    video: VideoConfig = setting(VideoConfig)
     log_every_frames: int = setting(2000, POSITIVE_INT)  # train/* metrics are averaged over this many frames
     checkpoint: CheckpointConfig = setting(CheckpointConfig)
     trainer: TrainerConfig = setting(TrainerConfig)

@@ -46,6 +46,7 @@ from shiftnorm.replay.storage import FrameRingStorage
 from shiftnorm.schema import register as register_schema
 from shiftnorm.stopping import ReclaimSignals, StopOnSignal
 from shiftnorm.tracking import check_tracking_server, flatten, log_config, make_logger, resolve_tracking_uri
+from shiftnorm.video import VIDEO_DIR, EvalVideos, VideoSchedule, encode_mp4, video_name
 
 EVAL_SEED_OFFSET = 100_000  # the eval env gets its own episodes: seed + offset
 # Keys a resumed run may change; every other value must equal the checkpoint's.
@@ -57,6 +58,7 @@ RESUME_MAY_CHANGE = (
     "checkpoint.keep_last",
     "task.num_train_frames",
     "perf",  # execution modes and where replay frames live: the same algorithm on another machine
+    "video",  # what is recorded, not what is trained
 )
 # Keys added after checkpoints may have been written: a checkpoint without one ran with this value.
 ADDED_KEY_DEFAULTS: dict[str, Any] = {
@@ -91,7 +93,10 @@ def accelerator_device(accelerator: str) -> torch.device:
 
 
 def build(
-    cfg: DictConfig, archive: ReplayArchive | None = None, stop: threading.Event | None = None
+    cfg: DictConfig,
+    archive: ReplayArchive | None = None,
+    stop: threading.Event | None = None,
+    videos: EvalVideos | None = None,
 ) -> tuple[OnlineAgent, OnlineStream]:
     """The agent and the stream of one run, from the composed config."""
     L.seed_everything(cfg.seed, workers=True, verbose=False)
@@ -125,8 +130,22 @@ def build(
         seed=cfg.seed,
         archive=archive,
         stop=stop,
+        videos=videos,
     )
     return agent, stream
+
+
+def mlflow_videos(cfg: DictConfig, run_dir: Path, logger: MLFlowLogger) -> EvalVideos | None:
+    """Evaluation videos encoded under run_dir/videos and logged to the run as videos/step_<frame>.mp4."""
+    if not cfg.video.enabled:
+        return None
+
+    def write(frame: int, frames: Any, fps: float) -> None:
+        path = encode_mp4(frames, run_dir / VIDEO_DIR / video_name(frame), round(fps))
+        logger.experiment.log_artifact(logger.run_id, str(path), artifact_path=VIDEO_DIR)
+
+    schedule = VideoSchedule(cfg.video.enabled, cfg.video.every_evals, cfg.video.final)
+    return EvalVideos(schedule, write, cfg.video.render_size)
 
 
 def _flat(cfg: DictConfig) -> dict[str, Any]:
@@ -164,7 +183,8 @@ def train(cfg: DictConfig, run_dir: Path, launch_dir: Path, resume_from: Path | 
     ckpt_dir = launch_dir / cfg.checkpoint.dir / run_id
     clear_status(ckpt_dir)  # absent while running, so a SIGKILL after this resume leaves none
     stop = threading.Event()
-    agent, stream = build(cfg, archive=ReplayArchive(ckpt_dir / "replay"), stop=stop)
+    videos = mlflow_videos(cfg, run_dir, logger)
+    agent, stream = build(cfg, archive=ReplayArchive(ckpt_dir / "replay"), stop=stop, videos=videos)
     checkpointer = FrameCheckpointer(
         ckpt_dir, stream, cfg.checkpoint.every_frames, cfg.checkpoint.keep_last, run_id, stop, _flat(cfg)
     )

@@ -19,7 +19,7 @@ import torch
 from torch import nn
 
 from shiftnorm.agents.execution import mark_cuda_graph_step
-from shiftnorm.data.batch import Batch
+from shiftnorm.data.batch import Batch, EvalRecord
 
 # Lightning flags the dataloader_iter signature as experimental at every fit; it is this design's choice.
 warnings.filterwarnings("ignore", message=".*dataloader_iter.*")
@@ -67,6 +67,9 @@ class OnlineAgent(L.LightningModule):
         self.last_train_reward: float | None = None
         self.last_eval_reward: float | None = None
         self.at_episode_boundary = False  # the latest batch's block ended an episode
+        # the latest evaluation: its frame, mean return, episodes, the eval env's RandomState when it
+        # began and the weights it acted with (kept in checkpoints: shiftnorm-eval last_eval=true)
+        self.last_eval: dict | None = None
         self.cuda_graph_steps = False  # set by shiftnorm.agents.execution for compile_mode reduce-overhead
 
     # --- acting -----------------------------------------------------------------------------
@@ -92,6 +95,7 @@ class OnlineAgent(L.LightningModule):
             )
         for ev in batch.evals:
             self.last_eval_reward = ev.episode_reward
+            self.remember_evaluation(ev)
             self.log_now(
                 {
                     "eval/episode_reward": ev.episode_reward,
@@ -100,6 +104,16 @@ class OnlineAgent(L.LightningModule):
                 ev.frame,
             )
         return batch.to(self.device)
+
+    def remember_evaluation(self, ev: EvalRecord) -> None:
+        """Called before this batch's update, so the weights now are the ones the evaluation used."""
+        self.last_eval = {
+            "frame": ev.frame,
+            "episode_reward": ev.episode_reward,
+            "num_episodes": ev.num_episodes,
+            "env_random_state": ev.env_random_state,
+            "state_dict": {k: v.detach().to("cpu", copy=True) for k, v in self.state_dict().items()},
+        }
 
     # --- logging ---------------------------------------------------------------------------------
     def log_now(self, metrics: dict[str, float], frame: int) -> None:
@@ -143,6 +157,7 @@ class OnlineAgent(L.LightningModule):
             "last_train_reward": self.last_train_reward,
             "last_eval_reward": self.last_eval_reward,
         }
+        checkpoint["last_eval"] = self.last_eval
 
     def on_load_checkpoint(self, checkpoint: dict) -> None:
         state = checkpoint["online_agent"]
@@ -151,6 +166,7 @@ class OnlineAgent(L.LightningModule):
         self._next_log_frame = state["next_log_frame"]
         self.frames = state["frames"]
         self.last_train_reward, self.last_eval_reward = state["last_train_reward"], state["last_eval_reward"]
+        self.last_eval = checkpoint.get("last_eval")  # absent in checkpoints written before it existed
 
 
 class NonFiniteLossError(FloatingPointError):

@@ -22,6 +22,9 @@ class EvalRecord:
     episode_reward: float  # mean over the evaluation episodes
     episode_length_frames: float
     num_episodes: int
+    # the eval env's RandomState when this evaluation began: a later run of the same episodes
+    # (shiftnorm-eval last_eval=true) starts from it
+    env_random_state: tuple | None = None
 
 
 @dataclass

@@ -22,14 +22,13 @@ from torch.utils.data import IterableDataset
 
 from shiftnorm.data.batch import Batch, EpisodeRecord, EvalRecord
 from shiftnorm.envs.dmc import DMCPixels, TimeStep
+from shiftnorm.evaluation import Policy, run_episodes
 from shiftnorm.replay.archive import ReplayArchive
 from shiftnorm.replay.sampler import NStepSampler
 from shiftnorm.replay.storage import FrameRingStorage
+from shiftnorm.video import EvalVideos
 
-# policy(observation uint8 (3k, H, W), env_step, eval_mode) -> action float32 (A,); it runs without
-# autograd itself (the agents' ``act`` are ``torch.no_grad``)
 MAX_STOP_WAIT_FRAMES = 1000  # one DMC episode: a stop waits at most this long for an episode end
-Policy = Callable[[np.ndarray, int, bool], np.ndarray]
 
 
 class OnlineStream(IterableDataset):
@@ -50,6 +49,7 @@ class OnlineStream(IterableDataset):
         seed: int,
         archive: ReplayArchive | None = None,
         stop: threading.Event | None = None,
+        videos: EvalVideos | None = None,
     ) -> None:
         super().__init__()
         self.train_env, self.eval_env = train_env, eval_env
@@ -63,6 +63,9 @@ class OnlineStream(IterableDataset):
         self.action_repeat = train_env.action_repeat
         self.archive = archive
         self.stop = stop if stop is not None else threading.Event()
+        self.videos = videos
+        # the frame count after the last env step of the budget (it is reached in whole env steps)
+        self.last_frame = -(-num_train_frames // self.action_repeat) * self.action_repeat
         self.rng = np.random.default_rng(seed)
         self.env_steps = 0
         self.next_eval_frame = 0
@@ -92,24 +95,42 @@ class OnlineStream(IterableDataset):
 
     def _maybe_evaluate(self) -> None:
         if self.eval_every_frames > 0 and self.frames >= self.next_eval_frame:
-            self._pending_evals.append(self.evaluate())
+            index = self.next_eval_frame // self.eval_every_frames  # 0, 1, 2, ... (a resume keeps it)
             while self.next_eval_frame <= self.frames:
                 self.next_eval_frame += self.eval_every_frames
+            is_final = self.next_eval_frame > self.last_frame
+            record = self.videos is not None and self.videos.schedule.records(index, is_final)
+            self._pending_evals.append(self.evaluate(record_video=record))
 
-    def evaluate(self) -> EvalRecord:
-        """Run ``num_eval_episodes`` with the deterministic policy on the eval env."""
-        total_reward, total_steps = 0.0, 0
-        for episode in range(self.num_eval_episodes):
+    def evaluate(self, record_video: bool = False) -> EvalRecord:
+        """Run ``num_eval_episodes`` with the deterministic policy on the eval env; with
+        ``record_video``, hand the first episode's frames to ``videos.write``."""
+        env_random_state = self.eval_env.random_state()
+
+        def before_episode(episode: int) -> None:
             if self.progress is not None:
                 self.progress(f"eval {episode + 1}/{self.num_eval_episodes}", self.frames)
-            ts = self.eval_env.reset()
-            while not ts.last:
-                ts = self.eval_env.step(self.policy(ts.observation, self.env_steps, True))
-                total_reward += ts.reward
-                total_steps += 1
+
+        done = run_episodes(
+            self.eval_env,
+            self.policy,
+            self.num_eval_episodes,
+            self.env_steps,
+            record=self._video_frame if record_video else None,
+            before_episode=before_episode,
+        )
+        if done.video is not None:
+            self.videos.write(self.frames, done.video, self.eval_env.steps_per_second)
         n = self.num_eval_episodes
-        self.last_eval_return = total_reward / n
-        return EvalRecord(self.frames, total_reward / n, total_steps * self.action_repeat / n, n)
+        mean_return = sum(done.returns) / n
+        self.last_eval_return = mean_return
+        length_frames = sum(done.steps) * self.action_repeat / n
+        return EvalRecord(self.frames, mean_return, length_frames, n, env_random_state)
+
+    def _video_frame(self, ts: TimeStep) -> np.ndarray:
+        if self.videos.render_size is None:
+            return ts.frame.transpose(1, 2, 0)  # the newest frame of the observation, (H, W, 3)
+        return self.eval_env.render_view(self.videos.render_size)
 
     def _env_step(self) -> None:
         if self._ts is None:

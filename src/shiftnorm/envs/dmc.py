@@ -115,6 +115,18 @@ class DMCPixels:
         )
         return np.ascontiguousarray(pixels.transpose(2, 0, 1))
 
+    def render_view(self, size: int) -> np.ndarray:
+        """The current state from the same camera and effects at ``size`` x ``size``, (H, W, 3) uint8:
+        for videos. Reads the physics only, so it changes neither the episode nor any RNG."""
+        return self._env.physics.render(
+            height=size, width=size, camera_id=self.camera_id, render_flag_overrides=self._flag_overrides
+        )
+
+    @property
+    def steps_per_second(self) -> float:
+        """Env steps per second of simulated time: a video at this rate plays in real time."""
+        return 1.0 / (self._env.control_timestep() * self.action_repeat)
+
     def _stack(self) -> np.ndarray:
         return np.concatenate(list(self._frames), axis=0)
 

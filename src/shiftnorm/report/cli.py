@@ -15,7 +15,13 @@ from pathlib import Path
 from shiftnorm.grid import RESULTS_DIR
 from shiftnorm.report import ReportError
 from shiftnorm.report.exports import run_counts, summary, write_curves_csv, write_summary_json
-from shiftnorm.report.figures import ABLATION_LABELS, ABLATION_VARIANTS, curves_figure, shift_figure
+from shiftnorm.report.figures import (
+    ABLATION_LABELS,
+    ABLATION_VARIANTS,
+    curves_figure,
+    frames_figure,
+    shift_figure,
+)
 from shiftnorm.report.iqm import IQMRow, compute_iqm, write_iqm_csv
 from shiftnorm.report.page import render_page
 from shiftnorm.report.params import Profile, load_profile
@@ -74,13 +80,8 @@ def build_report(params: Path, runs_root: Path, out: Path, reps: int = BOOTSTRAP
         files.append(curves_figure(ablation_png, profile.tasks, variants, runs, ABLATION_LABELS, title))
     else:
         ablation_png.unlink(missing_ok=True)  # a stale figure of an earlier profile must not be shown
-    shift_pngs = [(r, f"{FIGURES}/shift_{r.name}.png") for r in runs if r.shift is not None]
-    for r, name in shift_pngs:
-        files.append(shift_figure(out / name, r))
-    current = {Path(name).name for _, name in shift_pngs}
-    for stale in figures.glob("shift_*.png"):
-        if stale.name not in current:
-            stale.unlink()
+    shift_pngs, strip_pngs = per_run_figures(out, runs)
+    files += [out / name for _, name in (*shift_pngs, *strip_pngs)]
     page = render_page(
         profile,
         runs,
@@ -91,10 +92,38 @@ def build_report(params: Path, runs_root: Path, out: Path, reps: int = BOOTSTRAP
         f"{FIGURES}/{ablation_png.name}" if ablation else None,
         shift_pngs,
         reps,
+        strip_pngs,
     )
     (out / "README.md").write_text(page)
     files.insert(0, out / "README.md")
     return Report(profile, out, runs, iqm_rows, files, ablation)
+
+
+def per_run_figures(out: Path, runs: list[Run]) -> tuple[list[tuple[Run, str]], list[tuple[Run, str]]]:
+    """Each shift run's return + μ/σ figure and each (agent, task)'s frame strip, with their page
+    paths; figures of runs no longer planned or recorded are removed."""
+    shift_pngs = [(r, f"{FIGURES}/shift_{r.name}.png") for r in runs if r.shift is not None]
+    for r, name in shift_pngs:
+        shift_figure(out / name, r)
+    strip_pngs = [(r, f"{FIGURES}/frames_{r.agent}-{r.task}.png") for r in video_strips(runs)]
+    for r, name in strip_pngs:
+        frames_figure(out / name, r)
+    for pattern, pngs in (("shift_*.png", shift_pngs), ("frames_*.png", strip_pngs)):
+        current = {Path(name).name for _, name in pngs}
+        for stale in (out / FIGURES).glob(pattern):
+            if stale.name not in current:
+                stale.unlink()
+    return shift_pngs, strip_pngs
+
+
+def video_strips(runs: list[Run]) -> list[Run]:
+    """Per (agent, task), the first seed's run with a final video, complete runs first."""
+    chosen: dict[tuple[str, str], Run] = {}
+    for r in sorted(runs, key=lambda r: r.state != COMPLETE):  # a stable sort: seeds stay in order
+        if r.final_video is not None:
+            chosen.setdefault((r.agent, r.task), r)
+    order = list(dict.fromkeys((r.agent, r.task) for r in runs))  # the profile's order
+    return [chosen[k] for k in order if k in chosen]
 
 
 def _print_summary(report: Report) -> None:

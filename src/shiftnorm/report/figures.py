@@ -138,14 +138,18 @@ def shift_drift_note(run: Run) -> str:
 
 
 def shift_figure(path: Path, run: Run) -> Path:
-    """The learned shift's mean (mu_x, mu_y) and spread (sigma_x, sigma_y) in pixels vs env frames.
+    """The run's eval return, then its learned shift's mean (mu_x, mu_y) and spread (sigma_x,
+    sigma_y) in pixels, all vs env frames, side by side.
 
-    Each axis spans at least 1 px, so a drift of 1e-5 px is drawn flat, not autoscaled into a trend.
+    Each shift axis spans at least 1 px, so a drift of 1e-5 px is drawn flat, not autoscaled into a trend.
     """
     if run.shift is None:
         raise ValueError(f"{run.name} has no shift rows")
-    fig = Figure(figsize=(9, 3.8), layout="constrained")
-    ax_mu, ax_sigma = fig.subplots(1, 2)
+    fig = Figure(figsize=(13, 3.8), layout="constrained")
+    ax_return, ax_mu, ax_sigma = fig.subplots(1, 3)
+    ax_return.plot(run.eval_frames, run.eval_returns, marker="o", markersize=3)
+    ax_return.set_xlabel("env frames")
+    ax_return.set_ylabel("eval return (mean of the episodes)")
     frames = run.shift["frame"]
     for ax, names, what in (
         (ax_mu, ("mu_x", "mu_y"), "mean μ"),
@@ -162,5 +166,23 @@ def shift_figure(path: Path, run: Run) -> Path:
         ax.set_ylabel(f"shift {what} (pixels)")
         ax.legend(fontsize="small")
     suffix = "" if run.state == COMPLETE else f" ({run.state}: {run.note})"
-    fig.suptitle(f"learned shift, {run.name}{suffix}\n{shift_drift_note(run)}", fontsize="medium")
+    fig.suptitle(f"{run.name}{suffix}: return and learned shift\n{shift_drift_note(run)}", fontsize="medium")
+    return _save(fig, path)
+
+
+def frames_figure(path: Path, run: Run, count: int = 6) -> Path:
+    """``count`` frames evenly spaced through the run's final evaluation video, in one row."""
+    from shiftnorm.video import decode_frames, frame_strip
+
+    if run.final_video is None:
+        raise ValueError(f"{run.name} has no final video")
+    frames = decode_frames(run.final_video)
+    strip = frame_strip(frames, count)
+    height, width = strip.shape[:2]
+    fig = Figure(figsize=(width / 60, height / 60 + 0.5), layout="constrained")
+    ax = fig.subplots()
+    ax.imshow(strip, interpolation="nearest")
+    ax.set_axis_off()
+    at = f" at {run.final_video_frame:,} frames" if run.final_video_frame is not None else ""
+    ax.set_title(f"{run.name}: final evaluation episode{at}, {len(frames)} frames", fontsize="small")
     return _save(fig, path)

@@ -15,6 +15,15 @@ from shiftnorm.report.stats import BOOTSTRAP_SEED, DMC_MAX_RETURN, STD_NAME
 from shiftnorm.report.table import Table2
 from shiftnorm.report.table_render import table2_markdown
 
+MLFLOW_UI = "http://127.0.0.1:5000"  # where `mlflow ui` serves by default
+
+
+def _mlflow_link(run: Run) -> str:
+    """``, [MLflow run](<ui>/#/experiments/<id>/runs/<id>)`` when the ids are known, else ``""``."""
+    if run.run_id is None or run.experiment_id is None:
+        return ""
+    return f", [MLflow run]({MLFLOW_UI}/#/experiments/{run.experiment_id}/runs/{run.run_id})"
+
 
 def _run_row(r: Run) -> str:
     if r.state == MISSING:
@@ -38,6 +47,7 @@ def render_page(
     ablation_png: str | None,
     shift_pngs: Sequence[tuple[Run, str]],
     reps: int,
+    strip_pngs: Sequence[tuple[Run, str]] = (),
 ) -> str:
     counts = run_counts(runs)
     out = [
@@ -95,13 +105,38 @@ def render_page(
         ]
     out += ["### Learned shift", ""]
     if shift_pngs:
-        out.append("μ (mean) and σ (spread) of the learned shift in pixels, per run with a shift.csv.")
+        out.append(
+            "Per run with a shift.csv: its eval return, then μ (mean) and σ (spread) of the learned "
+            "shift in pixels, vs env frames."
+        )
         out.append("")
         for run, png in shift_pngs:
             note = shift_drift_note(run)
-            out += [f"**{run.name}** ({run.state}): {note}", "", f"![shift {run.name}]({png})", ""]
+            out += [
+                f"**{run.name}** ({run.state}{_mlflow_link(run)}): {note}",
+                "",
+                f"![shift {run.name}]({png})",
+                "",
+            ]
     else:
         out += ["No planned run has shift rows.", ""]
+    out += ["### The agents at their final evaluation", ""]
+    if strip_pngs:
+        out += [
+            "Per (agent, task), six frames evenly spaced through the first episode of the last",
+            "evaluation of its first seed with a video (the newest `run/videos/step_<frame>.mp4` of the",
+            "run folder; every recorded evaluation is in the MLflow run under `videos/`).",
+            "",
+        ]
+        for run, png in strip_pngs:
+            out += [
+                f"**{run.agent} on {run.task}**: {run.name}{_mlflow_link(run)}",
+                "",
+                f"![frames {run.name}]({png})",
+                "",
+            ]
+    else:
+        out += ["No planned run has a final evaluation video (`video.enabled=false`, or none ran).", ""]
     no_shift = [r.name for r in runs if r.agent in SHIFT_AGENTS and r.state != MISSING and r.shift is None]
     if no_shift:
         out += [f"Learned-shift runs without shift rows: {', '.join(no_shift)}.", ""]

@@ -19,6 +19,7 @@ import numpy as np
 
 from shiftnorm.grid import Profile, run_folder, run_name
 from shiftnorm.report import ReportError
+from shiftnorm.video import VIDEO_DIR, newest_video
 
 COMPLETE, PARTIAL, MISSING = "complete", "partial", "missing"
 STATUSES = ("FINISHED", "FAILED", "KILLED")
@@ -44,6 +45,9 @@ class Run:
     num_train_frames: int | None = None
     action_repeat: int | None = None
     run_id: str | None = None
+    experiment_id: str | None = None  # with run_id: the run's page in the MLflow UI
+    final_video: Path | None = None  # the newest run/videos/step_<frame>.mp4, if any was recorded
+    final_video_frame: int | None = None
     eval_frames: np.ndarray = field(default_factory=_empty)  # int64, ascending
     eval_returns: np.ndarray = field(default_factory=_empty)
     shift: dict[str, np.ndarray] | None = None  # SHIFT_COLUMNS -> values; None without shift rows
@@ -144,6 +148,7 @@ def load_run(folder: Path, agent: str, task: str, seed: int) -> Run:
         if len(cols["frame"]):  # agents without a learned shift write the header only
             sorted_cols = _by_frame(cols["frame"], *(cols[c] for c in SHIFT_COLUMNS[1:]))
             shift = dict(zip(SHIFT_COLUMNS, sorted_cols, strict=True))
+    video = newest_video(folder / "run" / VIDEO_DIR)
     status, reached, target = m["status"], m["frames"], m["num_train_frames"]
     if status == "FINISHED" and reached >= target:
         state, note = COMPLETE, ""
@@ -162,6 +167,9 @@ def load_run(folder: Path, agent: str, task: str, seed: int) -> Run:
         num_train_frames=target,
         action_repeat=m["action_repeat"],
         run_id=m.get("run_id") if isinstance(m.get("run_id"), str) else None,
+        experiment_id=m.get("experiment_id") if isinstance(m.get("experiment_id"), str) else None,
+        final_video=video[1] if video else None,
+        final_video_frame=video[0] if video else None,
         eval_frames=frames,
         eval_returns=returns,
         shift=shift,
