@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 ARGS ?=
 
-.PHONY: install train test lint format bench params repro report docker-smoke learn-check video-ui-check clean
+.PHONY: install train test lint format bench params repro report docker-smoke learn-check video-ui-check mutation clean
 
 $(BIN)/shiftnorm-train: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -60,6 +60,12 @@ learn-check: install
 # chromium-driver; pip install 'selenium<4.40'), not in CI.
 video-ui-check: install
 	$(BIN)/python scripts/video_ui_check.py $(ARGS)
+
+# Mutation testing of the update math ([tool.mutmut] in pyproject.toml; docs/testing.md), not in CI.
+# Resumable: a second `make mutation` only re-tests what changed. ARGS: mutant names to re-run.
+mutation: install
+	OMP_NUM_THREADS=1 $(BIN)/mutmut run --max-children 2 $(ARGS)
+	$(BIN)/python scripts/mutation_summary.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache

@@ -214,10 +214,9 @@ def evaluate(args: EvalConfig, launch_dir: Path) -> dict[str, Any]:
         )
     with torch.no_grad():
         done = run_episodes(env, agent.act, args.episodes, loaded.frames // cfg.task.action_repeat, record)
-    returns = np.asarray(done.returns)
     result = {
-        "mean": float(returns.mean()),
-        "std": float(returns.std()),
+        "mean": sum(done.returns) / len(done.returns),  # summed as training's evaluation sums them
+        "std": float(np.std(done.returns)),
         "returns": done.returns,
         "frames": loaded.frames,
         "training_run_id": loaded.run_id,
@@ -225,20 +224,12 @@ def evaluate(args: EvalConfig, launch_dir: Path) -> dict[str, Any]:
         "tracking_uri": uri,
     }
     video = None
-    if done.video is not None:
-        name = video_name(loaded.frames)
-        video = encode_mp4(done.video, Path(work_dir(launch_dir, args)) / name, round(env.steps_per_second))
+    if done.video is not None:  # kept on disk (out_dir/eval-*/) as well as logged
+        (launch_dir / args.out_dir).mkdir(parents=True, exist_ok=True)
+        folder = Path(tempfile.mkdtemp(prefix="eval-", dir=launch_dir / args.out_dir))
+        video = encode_mp4(done.video, folder / video_name(loaded.frames), round(env.steps_per_second))
     result["run_id"] = log_eval_run(args, cfg, result, video, launch_dir)
     return result
-
-
-def work_dir(launch_dir: Path, args: EvalConfig) -> Path:
-    return Path(tempfile.mkdtemp(prefix="eval-", dir=_ensure(launch_dir / args.out_dir)))
-
-
-def _ensure(path: Path) -> Path:
-    path.mkdir(parents=True, exist_ok=True)
-    return path
 
 
 def log_eval_run(

@@ -119,6 +119,9 @@ class PerfConfig:
     # available, so batches are copied to the GPU asynchronously) or device (a uint8 torch tensor on
     # the accelerator: batches are gathered there). Samples are identical in every case.
     replay_frames: str = setting("host", one_of(FRAME_LOCATIONS))
+    # evaluations on a thread of their own, acting with a snapshot of the weights taken at the
+    # evaluation frame, while training goes on (shiftnorm.data.eval_worker); the same returns
+    concurrent_eval: bool = False
 
 
 @dataclass(kw_only=True)

@@ -37,6 +37,7 @@ from shiftnorm.checkpoint import (
 )
 from shiftnorm.conf import CONF_DIR
 from shiftnorm.config import ConfigError, validate
+from shiftnorm.data.eval_worker import EvalWorker
 from shiftnorm.data.stream import OnlineStream
 from shiftnorm.envs.dmc import DMCPixels, RenderEffects
 from shiftnorm.progress import FrameProgressBar, quiet_library_output, summary_line
@@ -107,6 +108,13 @@ def build(
     )
     replay = cfg.agent.replay
     apply_execution(agent, cfg.perf.channels_last, cfg.perf.compile, cfg.perf.compile_mode)
+    eval_worker = None
+    if cfg.perf.concurrent_eval:
+        with torch.random.fork_rng(devices=[]):  # its initial weights are overwritten: draw nothing for them
+            twin = hydra.utils.instantiate(
+                cfg.agent.model, obs_shape=train_env.observation_shape, action_shape=train_env.action_shape
+            )
+        eval_worker = EvalWorker(acting_snapshot(agent, twin))
     storage = FrameRingStorage(
         replay.capacity,
         (3, cfg.env.image_size, cfg.env.image_size),
@@ -131,8 +139,22 @@ def build(
         archive=archive,
         stop=stop,
         videos=videos,
+        eval_worker=eval_worker,
     )
     return agent, stream
+
+
+def acting_snapshot(agent: OnlineAgent, twin: OnlineAgent):
+    """For concurrent evaluation: load ``twin`` (a second, uncompiled agent of the same config) with
+    ``agent``'s current weights; it then acts for one evaluation while ``agent`` trains on."""
+
+    def snapshot():
+        weights = {k: v.detach().to("cpu", copy=True) for k, v in agent.state_dict().items()}
+        twin.load_state_dict(weights)
+        twin.to(agent.device).train(False)
+        return twin.act, weights
+
+    return snapshot
 
 
 def mlflow_videos(cfg: DictConfig, run_dir: Path, logger: MLFlowLogger) -> EvalVideos | None:
@@ -208,7 +230,10 @@ def train(cfg: DictConfig, run_dir: Path, launch_dir: Path, resume_from: Path | 
         uri,
     )
     started, start_frames = time.perf_counter(), saved["frames"] if saved else 0
-    status, exit_code, error = _fit(trainer, agent, stream, resume_from, signals, logger, ckpt_dir)
+    try:
+        status, exit_code, error = _fit(trainer, agent, stream, resume_from, signals, logger, ckpt_dir)
+    finally:
+        stream.close()
     if status == "FINISHED":
         final = ckpt_dir / "final.ckpt"
         trainer.save_checkpoint(final)

@@ -106,13 +106,17 @@ class OnlineAgent(L.LightningModule):
         return batch.to(self.device)
 
     def remember_evaluation(self, ev: EvalRecord) -> None:
-        """Called before this batch's update, so the weights now are the ones the evaluation used."""
+        """Called before this batch's update, so the weights now are the ones a sequential evaluation
+        used; a concurrent one brings its snapshot's."""
+        weights = ev.weights
+        if weights is None:
+            weights = {k: v.detach().to("cpu", copy=True) for k, v in self.state_dict().items()}
         self.last_eval = {
             "frame": ev.frame,
             "episode_reward": ev.episode_reward,
             "num_episodes": ev.num_episodes,
             "env_random_state": ev.env_random_state,
-            "state_dict": {k: v.detach().to("cpu", copy=True) for k, v in self.state_dict().items()},
+            "state_dict": weights,
         }
 
     # --- logging ---------------------------------------------------------------------------------

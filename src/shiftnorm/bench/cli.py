@@ -13,6 +13,7 @@ from typing import Any
 import torch
 
 from shiftnorm import bench
+from shiftnorm.bench.concurrent_eval import bench_concurrent_eval
 from shiftnorm.bench.e2e import bench_e2e
 from shiftnorm.bench.env import RENDER_SETTINGS, bench_env
 from shiftnorm.bench.machine import machine
@@ -71,6 +72,12 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         action="store_true",
         help="also time OMP_WAIT_POLICY PASSIVE, unset and ACTIVE, alone and two processes at once (minutes)",
     )
+    p.add_argument(
+        "--concurrent-eval-check",
+        action="store_true",
+        help="also time one run with evaluations in the loop and on their own thread (minutes)",
+    )
+    p.add_argument("--eval-episodes", type=int, default=2, help="episodes per evaluation of that check")
     return p.parse_args(argv)
 
 
@@ -109,6 +116,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     if args.wait_policy_check:
         agent = agents[0]
         result["threads"] = bench_threads(agent, args.task, args.batch_size, args.updates)
+    if args.concurrent_eval_check:
+        result["concurrent_eval"] = bench_concurrent_eval(
+            agents[0], args.task, args.e2e_batch_size, args.e2e_updates, args.e2e_seed_frames,
+            args.eval_episodes,
+        )  # fmt: skip
     result["load_after"] = [round(x, 2) for x in os.getloadavg()]
     return result
 

@@ -113,6 +113,19 @@ def print_threads(th: dict[str, Any]) -> None:
     )
 
 
+def print_concurrent_eval(ce: dict[str, Any]) -> None:
+    print(
+        f"\nEVALUATION IN THE LOOP OR ON ITS OWN THREAD: {ce['agent']} on {ce['task']}, fp32, "
+        f"{ce['updates']} updates, evaluations of {ce['episodes_per_eval']} episodes at the start, "
+        f"middle and end; frames/s over the whole fit; same eval returns: {ce['same_returns']}"
+    )
+    print_table(
+        ["case", "frames", "seconds", "frames/s", "x"],
+        [[r["case"], r["frames"], r["seconds"], r["frames_per_s"], r["ratio"]] for r in ce["rows"]],
+        ["", "", ".1f", ".1f", ".2f"],
+    )
+
+
 def print_report(result: dict[str, Any]) -> None:
     """The machine and load, then every measured section of ``result``."""
     print_machine(result)
@@ -126,6 +139,8 @@ def print_report(result: dict[str, Any]) -> None:
         print_e2e(result["e2e"])
     if "threads" in result:
         print_threads(result["threads"])
+    if "concurrent_eval" in result:
+        print_concurrent_eval(result["concurrent_eval"])
 
 
 def print_projection(proj: dict[str, Any]) -> None:

@@ -25,6 +25,9 @@ class EvalRecord:
     # the eval env's RandomState when this evaluation began: a later run of the same episodes
     # (shiftnorm-eval last_eval=true) starts from it
     env_random_state: tuple | None = None
+    # the acting weights it used, when they are not the agent's weights on arrival (concurrent
+    # evaluation: training has moved on by then); None: they are
+    weights: dict | None = None
 
 
 @dataclass

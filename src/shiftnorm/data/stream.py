@@ -21,6 +21,7 @@ import numpy as np
 from torch.utils.data import IterableDataset
 
 from shiftnorm.data.batch import Batch, EpisodeRecord, EvalRecord
+from shiftnorm.data.eval_worker import EvalWorker
 from shiftnorm.envs.dmc import DMCPixels, TimeStep
 from shiftnorm.evaluation import Policy, run_episodes
 from shiftnorm.replay.archive import ReplayArchive
@@ -50,6 +51,7 @@ class OnlineStream(IterableDataset):
         archive: ReplayArchive | None = None,
         stop: threading.Event | None = None,
         videos: EvalVideos | None = None,
+        eval_worker: EvalWorker | None = None,
     ) -> None:
         super().__init__()
         self.train_env, self.eval_env = train_env, eval_env
@@ -64,6 +66,7 @@ class OnlineStream(IterableDataset):
         self.archive = archive
         self.stop = stop if stop is not None else threading.Event()
         self.videos = videos
+        self.eval_worker = eval_worker  # None: evaluations run in the loop (sequentially)
         # the frame count after the last env step of the budget (it is reached in whole env steps)
         self.last_frame = -(-num_train_frames // self.action_repeat) * self.action_repeat
         self.rng = np.random.default_rng(seed)
@@ -100,32 +103,58 @@ class OnlineStream(IterableDataset):
                 self.next_eval_frame += self.eval_every_frames
             is_final = self.next_eval_frame > self.last_frame
             record = self.videos is not None and self.videos.schedule.records(index, is_final)
-            self._pending_evals.append(self.evaluate(record_video=record))
+            if self.eval_worker is None:
+                self._pending_evals.append(self.evaluate(record_video=record))
+                return
+            frames, env_steps = self.frames, self.env_steps
+            finished = self.eval_worker.start(
+                lambda policy: self.evaluate(record, policy=policy, frames=frames, env_steps=env_steps)
+            )
+            self._collect_eval(finished)
 
-    def evaluate(self, record_video: bool = False) -> EvalRecord:
+    def _collect_eval(self, record: EvalRecord | None) -> None:
+        if record is not None:
+            self._pending_evals.append(record)
+
+    def _finish_evals(self) -> None:
+        """Wait for a concurrent evaluation in flight, so its record goes with the next batch."""
+        if self.eval_worker is not None:
+            self._collect_eval(self.eval_worker.wait())
+
+    def evaluate(
+        self,
+        record_video: bool = False,
+        policy: Policy | None = None,
+        frames: int | None = None,
+        env_steps: int | None = None,
+    ) -> EvalRecord:
         """Run ``num_eval_episodes`` with the deterministic policy on the eval env; with
-        ``record_video``, hand the first episode's frames to ``videos.write``."""
+        ``record_video``, hand the first episode's frames to ``videos.write``. ``policy``, ``frames``
+        and ``env_steps`` default to the stream's own now (a concurrent evaluation passes its snapshot's)."""
+        policy = self.policy if policy is None else policy
+        frames = self.frames if frames is None else frames
+        env_steps = self.env_steps if env_steps is None else env_steps
         env_random_state = self.eval_env.random_state()
 
         def before_episode(episode: int) -> None:
-            if self.progress is not None:
-                self.progress(f"eval {episode + 1}/{self.num_eval_episodes}", self.frames)
+            if self.progress is not None and self.eval_worker is None:  # the bar shows training's phase
+                self.progress(f"eval {episode + 1}/{self.num_eval_episodes}", frames)
 
         done = run_episodes(
             self.eval_env,
-            self.policy,
+            policy,
             self.num_eval_episodes,
-            self.env_steps,
+            env_steps,
             record=self._video_frame if record_video else None,
             before_episode=before_episode,
         )
         if done.video is not None:
-            self.videos.write(self.frames, done.video, self.eval_env.steps_per_second)
+            self.videos.write(frames, done.video, self.eval_env.steps_per_second)
         n = self.num_eval_episodes
         mean_return = sum(done.returns) / n
         self.last_eval_return = mean_return
         length_frames = sum(done.steps) * self.action_repeat / n
-        return EvalRecord(self.frames, mean_return, length_frames, n, env_random_state)
+        return EvalRecord(frames, mean_return, length_frames, n, env_random_state)
 
     def _video_frame(self, ts: TimeStep) -> np.ndarray:
         if self.videos.render_size is None:
@@ -165,8 +194,12 @@ class OnlineStream(IterableDataset):
                 self._env_step()
                 self._maybe_evaluate()
                 if self.frames >= self.num_train_frames:
+                    self._finish_evals()  # the last batch carries the last evaluation
                     break
+            if self.eval_worker is not None:
+                self._collect_eval(self.eval_worker.poll())
             if self.stop.is_set():
+                self._finish_evals()  # a checkpoint needs the eval env at rest
                 stop_seen_frames = self.frames if stop_seen_frames is None else stop_seen_frames
                 # before updates start there is nothing worth a checkpoint; and never wait past an episode
                 waited = self.frames - stop_seen_frames
@@ -190,6 +223,12 @@ class OnlineStream(IterableDataset):
             self._pending_episodes, self._pending_evals = [], []
             yield batch
 
+    def close(self) -> None:
+        """End a concurrent evaluation's thread, freeing the eval env's rendering context on it (EGL
+        contexts stay current on the thread that rendered; freed at exit from another, they fail)."""
+        if self.eval_worker is not None:
+            self.eval_worker.close(self.eval_env.physics.free)
+
     # --- exact resume ---------------------------------------------------------------------------
     def persist_replay(self) -> None:
         """Write the replay positions added since the last call to the archive."""
@@ -199,7 +238,8 @@ class OnlineStream(IterableDataset):
 
     def state_dict(self) -> dict[str, Any]:
         """Everything a resume needs; only complete at an episode boundary (``resumable``)."""
-        if self._ts is not None or self._pending_episodes or self._pending_evals:
+        in_flight = self.eval_worker is not None and self.eval_worker.busy
+        if self._ts is not None or self._pending_episodes or self._pending_evals or in_flight:
             return {"resumable": False, "env_steps": self.env_steps}
         return {
             "resumable": True,
