@@ -19,6 +19,7 @@ stages:
       - src/shiftnorm/config.py
       - src/shiftnorm/data/__init__.py
       - src/shiftnorm/data/batch.py
+      - src/shiftnorm/data/eval_worker.py
       - src/shiftnorm/data/stream.py
       - src/shiftnorm/envs
       - src/shiftnorm/evaluation.py
