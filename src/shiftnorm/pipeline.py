@@ -127,13 +127,12 @@ def export_run(client: Any, run_id: str, folder: Path, summary: dict[str, Any]) 
         ("frame", *SHIFT_SERIES),
         [(f, *(shift[n][f] for n in SHIFT_SERIES)) for f in frames],
     )
-    final_video_frame = export_final_video(client, run_id, folder)
+    export_final_video(client, run_id, folder)  # the report reads its frame from the file name
     summary = {
         **summary,
         "experiment_id": client.get_run(run_id).info.experiment_id,
         "final_eval_return": rows[-1][2] if rows else None,
         "final_eval_frame": rows[-1][0] if rows else None,
-        "final_video_frame": final_video_frame,
     }
     _atomic_write(folder / "metrics.json", json.dumps(summary, indent=2) + "\n")
 
