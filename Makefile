@@ -63,8 +63,9 @@ video-ui-check: install
 
 # Mutation testing of the update math ([tool.mutmut] in pyproject.toml; docs/testing.md), not in CI.
 # Resumable: a second `make mutation` only re-tests what changed. ARGS: mutant names to re-run.
+# SHIFTNORM_MUTATION=1 gives every test its own fixtures (mutmut credits a shared one's calls to one test).
 mutation: install
-	OMP_NUM_THREADS=1 $(BIN)/mutmut run --max-children 2 $(ARGS)
+	SHIFTNORM_MUTATION=1 OMP_NUM_THREADS=1 $(BIN)/mutmut run --max-children 2 $(ARGS)
 	$(BIN)/python scripts/mutation_summary.py
 
 clean:

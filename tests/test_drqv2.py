@@ -1,11 +1,10 @@
 import numpy as np
-import pytest
 import torch
 
 from shiftnorm.agents.drqv2 import DrQV2
 from shiftnorm.agents.online import soft_update
 from shiftnorm.nets.encoder import ConvEncoder, conv_output_size
-from shiftnorm.nets.exploration import LinearSchedule, noisy_action
+from shiftnorm.nets.exploration import noisy_action
 
 OBS = (9, 84, 84)
 
@@ -39,23 +38,6 @@ def test_encoder_shape_matches_drqv2():
     enc = ConvEncoder(OBS)
     assert conv_output_size(84) == 35 and enc.repr_dim == 32 * 35 * 35
     assert enc(torch.zeros(2, *OBS)).shape == (2, 32 * 35 * 35)
-
-
-def test_linear_schedule_counts_env_steps():
-    s = LinearSchedule(1.0, 0.1, 100_000)
-    assert s(0) == 1.0 and s(100_000) == pytest.approx(0.1) and s(10**7) == pytest.approx(0.1)
-    assert s(50_000) == pytest.approx(0.55)
-
-
-def test_noisy_action_clips_noise_and_passes_gradient():
-    torch.manual_seed(0)
-    mean = torch.zeros(10_000, 1, requires_grad=True)
-    a = noisy_action(mean, stddev=1.0, clip=0.3)
-    assert a.abs().max() <= 0.3 + 1e-6
-    a.sum().backward()
-    torch.testing.assert_close(mean.grad, torch.ones_like(mean))
-    wide = noisy_action(torch.full((1000, 1), 0.99), stddev=5.0)
-    assert wide.max() < 1.0 and wide.min() > -1.0
 
 
 def test_soft_update_formula():

@@ -77,3 +77,20 @@ def test_shift_gradients_reach_mu_and_sigma_and_match_finite_differences():
         assert g_mu[i].item() == pytest.approx(fd_mu.item(), rel=1e-4)
         assert g_rho[i].item() == pytest.approx(fd_rho.item(), rel=1e-4)
     assert math.isfinite(value.item())
+
+
+def test_mean_shift_clamps_mu_to_the_padded_area_on_both_sides():
+    x = _images()
+    pad, size = 4, x.shape[-1]
+    shift = LearnableShift(pad=pad)
+    with torch.no_grad():
+        shift.mu.copy_(torch.tensor([6.5, -7.0]))  # beyond +pad in x, beyond -pad in y
+    padded = F.pad(x, (pad,) * 4, mode="replicate")
+    crop = padded[:, :, 0:size, 2 * pad : 2 * pad + size]  # dx = +4, dy = -4
+    torch.testing.assert_close(shift.mean_shift(x), crop, atol=1e-3, rtol=0)
+
+
+@pytest.mark.parametrize("sigma_init", [0.0, -1.0])
+def test_sigma_init_must_be_positive(sigma_init):
+    with pytest.raises(ValueError, match=f"sigma_init must be > 0 pixels, got {sigma_init}"):
+        LearnableShift(sigma_init=sigma_init)

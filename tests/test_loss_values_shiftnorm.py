@@ -13,6 +13,7 @@ starts, and the action noise is recorded from ``torch.randn_like``.
 from __future__ import annotations
 
 import copy
+import os
 from dataclasses import dataclass, replace
 
 import hydra
@@ -22,7 +23,12 @@ import torch.nn.functional as F
 from omegaconf import DictConfig
 from torch import nn
 
-from shiftnorm.agents.shiftnorm import ShiftNorm
+from shiftnorm.agents.shiftnorm import (
+    ShiftNorm,
+    batchstats_regularizer_eq9,
+    similarity_loss_eq8,
+    total_objective_eq10,
+)
 from shiftnorm.aug.learnable_shift import LearnableShift
 from shiftnorm.aug.random_shift import shift_by_pixels
 from shiftnorm.data.batch import Batch
@@ -282,7 +288,14 @@ def one_thread():
     torch.set_num_threads(threads)
 
 
-@pytest.fixture(scope="module", params=list(TERMS))
+def _update_scope(fixture_name: str, config: pytest.Config) -> str:
+    """One update per ablation for the whole module, except under `make mutation`: mutmut credits
+    the calls made in a shared fixture to the first test that requested it, and then runs only that
+    test against a mutant there, so there every test recomputes its own update."""
+    return "function" if os.environ.get("SHIFTNORM_MUTATION") else "module"
+
+
+@pytest.fixture(scope=_update_scope, params=list(TERMS))
 def update(request, one_thread) -> Update:
     agent, cfg = _agent(request.param)
     b = _batch(seed=2)
@@ -461,3 +474,29 @@ def test_eq9_reference_is_the_running_average_of_unshifted_stats(name, monkeypat
         first_only = _stats_distance(shifted, stats1)
     torch.testing.assert_close(losses["eq9"].detach(), expected, **TOL)
     assert abs(first_only - expected) > 100 * (TOL["atol"] + TOL["rtol"] * expected)  # rate matters
+
+
+# --- Eqs. 8-10 as functions, on values written out here ---------------------------------------------
+def test_eq8_is_two_minus_two_cosine_per_row_averaged():
+    online = torch.tensor([[3.0, 4.0, 0.0], [1.0, 0.0, 0.0], [0.0, 2.0, 0.0]])
+    target = torch.tensor([[4.0, 3.0, 0.0], [-2.0, 0.0, 0.0], [0.0, 0.0, 5.0]])
+    # cosines 24/25, -1, 0  ->  2 - 2 cos = 0.08, 4, 2
+    assert similarity_loss_eq8(online, target).item() == pytest.approx((0.08 + 4.0 + 2.0) / 3, rel=1e-6)
+
+
+def test_eq9_sums_both_norms_over_layers_and_refuses_a_layer_count_mismatch():
+    t = torch.tensor
+    shifted = [(t([1.0, 2.0]), t([1.0, 1.0])), (t([0.0, 0.0]), t([4.0, 1.0]))]
+    reference = [(t([4.0, 6.0]), t([1.0, 1.0])), (t([0.0, 0.0]), t([1.0, 5.0]))]
+    # layer 1: ||(-3, -4)|| + 0 = 5; layer 2: 0 + ||(3, -4)|| = 5
+    assert batchstats_regularizer_eq9(shifted, reference).item() == pytest.approx(10.0)
+    with pytest.raises(ValueError):
+        batchstats_regularizer_eq9(shifted, reference[:1])
+
+
+def test_eq10_adds_alpha_eq9_and_lambda_eq8_and_skips_switched_off_terms():
+    eq7, eq9, eq8 = torch.tensor(1.0), torch.tensor(10.0), torch.tensor(100.0)
+    assert total_objective_eq10(eq7, eq9, eq8, 0.01, 0.005).item() == pytest.approx(1.0 + 0.1 + 0.5)
+    assert total_objective_eq10(eq7, None, eq8, 0.01, 0.005).item() == pytest.approx(1.5)
+    assert total_objective_eq10(eq7, eq9, None, 0.01, 0.005).item() == pytest.approx(1.1)
+    assert total_objective_eq10(eq7, None, None, 0.01, 0.005).item() == pytest.approx(1.0)

@@ -1,0 +1,284 @@
+"""What the loss-value tests take for granted: each network's optimizer and learning rate, target
+networks that are separate frozen copies, the update periods, the exploration phase and the shift's
+initial values reaching the module. Each test kills mutants that the value tests let through
+(docs/testing.md): with these wrong, every loss value of one update is still right.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import hydra
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from shiftnorm.agents.drqv2 import DrQV2
+from shiftnorm.agents.sac import SAC
+
+from .agent_harness import fit_on, random_batch
+from .conftest import compose_config
+
+OBS = (9, 20, 20)
+ACTION_DIM = 2
+LR = 3e-4  # not Adam's default 1e-3, so a dropped lr= shows
+ALPHA_LR, ALPHA_BETAS = 2e-3, (0.5, 0.999)  # SAC-AE's temperature optimizer (not Adam's betas)
+
+
+def _drqv2(num_expl_steps: int = 0) -> DrQV2:
+    torch.manual_seed(0)
+    return DrQV2(
+        obs_shape=OBS,
+        action_shape=(ACTION_DIM,),
+        lr=LR,
+        feature_dim=16,
+        hidden_dim=32,
+        critic_target_tau=0.01,
+        stddev_schedule={"init": 0.05, "final": 0.05, "duration_steps": 100},
+        stddev_clip=0.3,
+        num_expl_steps=num_expl_steps,
+        shift_pad=4,
+    )
+
+
+def _sac(num_expl_steps: int = 0, target_entropy: float | None = None, period: int = 2) -> SAC:
+    torch.manual_seed(0)
+    return SAC(
+        obs_shape=OBS,
+        action_shape=(ACTION_DIM,),
+        lr=LR,
+        feature_dim=16,
+        hidden_dim=32,
+        critic_target_tau=0.01,
+        encoder_target_tau=0.05,
+        critic_target_update_every_steps=period,
+        actor_update_every_steps=2,
+        init_temperature=0.1,
+        alpha_lr=ALPHA_LR,
+        alpha_betas=ALPHA_BETAS,
+        log_std_bounds=(-10.0, 2.0),
+        target_entropy=target_entropy,
+        num_expl_steps=num_expl_steps,
+    )
+
+
+def _shiftnorm(*overrides: str):
+    cfg = compose_config(
+        [
+            "agent=shiftnorm",
+            "agent.model.hidden_dim=32",
+            "agent.model.feature_dim=16",
+            f"agent.model.lr={LR}",
+            *overrides,
+        ]
+    ).agent.model
+    torch.manual_seed(0)
+    return hydra.utils.instantiate(cfg, obs_shape=OBS, action_shape=(ACTION_DIM,)), cfg
+
+
+def _ids(params) -> set[int]:
+    return {id(p) for p in params}
+
+
+# --- target and momentum networks --------------------------------------------------------------------
+def _target_pairs(name: str) -> list[tuple[nn.Module, nn.Module]]:
+    if name == "drqv2":
+        a = _drqv2()
+        return [(a.critic_target, a.critic)]
+    if name == "sac":
+        a = _sac()
+        return [(a.critic_target, a.critic), (a.encoder_target, a.encoder)]
+    a, _ = _shiftnorm()
+    return [
+        (a.critic_target, a.critic),
+        (a.momentum_encoder, a.encoder),
+        (a.momentum_trunk, a.critic.trunk),
+        (a.momentum_projector, a.projector),
+    ]
+
+
+@pytest.mark.parametrize("name", ["drqv2", "sac", "shiftnorm"])
+def test_target_networks_start_equal_but_are_separate_frozen_copies(name):
+    """A shallow copy would share the online parameters (the target would move with every step), and
+    trainable targets would collect gradients from the TD target and the similarity term."""
+    pairs = _target_pairs(name)
+    for target, online in pairs:
+        t_params, o_params = list(target.parameters()), list(online.parameters())
+        assert len(t_params) == len(o_params) > 0
+        for t, o in zip(t_params, o_params, strict=True):
+            assert t.data_ptr() != o.data_ptr() and torch.equal(t, o)
+            assert not t.requires_grad and o.requires_grad
+    for target, online in pairs:  # an online step leaves its target where it was
+        with torch.no_grad():
+            next(online.parameters()).add_(1.0)
+        assert not torch.equal(next(target.parameters()), next(online.parameters()))
+
+
+# --- optimizers -------------------------------------------------------------------------------------
+def _assert_adam(opt: torch.optim.Optimizer, params, lr: float, betas=(0.9, 0.999)) -> None:
+    assert type(opt) is torch.optim.Adam
+    (group,) = opt.param_groups
+    assert _ids(group["params"]) == _ids(params) and len(group["params"]) == len(list(params))
+    assert group["lr"] == lr and tuple(group["betas"]) == betas
+
+
+def test_drqv2_optimizers_are_adam_per_network_at_the_configured_lr():
+    a = _drqv2()
+    encoder, critic, actor = a.configure_optimizers()
+    _assert_adam(encoder, list(a.encoder.parameters()), LR)
+    _assert_adam(critic, list(a.critic.parameters()), LR)
+    _assert_adam(actor, list(a.actor.parameters()), LR)
+
+
+def test_sac_optimizers_and_the_temperature_betas():
+    a = _sac()
+    encoder, critic, actor, alpha = a.configure_optimizers()
+    _assert_adam(encoder, list(a.encoder.parameters()), LR)
+    _assert_adam(critic, list(a.critic.parameters()), LR)
+    _assert_adam(actor, list(a.actor.parameters()), LR)
+    _assert_adam(alpha, [a.log_alpha], ALPHA_LR, ALPHA_BETAS)
+
+
+@pytest.mark.parametrize("aug_optimizer", ["sgd", "adam"])
+def test_shiftnorm_optimizers_critic_takes_projector_and_predictor_shift_takes_aug_lr(aug_optimizer):
+    a, cfg = _shiftnorm(f"agent.model.aug_optimizer={aug_optimizer}", "agent.model.similarity_predictor=true")
+    encoder, critic, aug, actor = a.configure_optimizers()
+    _assert_adam(encoder, list(a.encoder.parameters()), LR)
+    critic_params = [*a.critic.parameters(), *a.projector.parameters(), *a.predictor.parameters()]
+    assert len(list(a.predictor.parameters())) > 0
+    _assert_adam(critic, critic_params, LR)
+    _assert_adam(actor, list(a.actor.parameters()), LR)
+    (group,) = aug.param_groups
+    assert _ids(group["params"]) == {id(a.aug.mu), id(a.aug.rho)}
+    assert group["lr"] == cfg.aug_lr == 2e-6  # F.1
+    assert type(aug) is {"sgd": torch.optim.SGD, "adam": torch.optim.Adam}[aug_optimizer]
+
+
+def test_shiftnorm_predictor_is_an_mlp_of_the_projection_only_when_asked():
+    plain, _ = _shiftnorm()
+    assert isinstance(plain.predictor, nn.Identity)
+    with_predictor, cfg = _shiftnorm("agent.model.similarity_predictor=true")
+    z = torch.randn(5, cfg.similarity_dim)
+    assert with_predictor.predictor(z).shape == (5, cfg.similarity_dim)
+    hidden = [m for m in with_predictor.predictor.modules() if isinstance(m, nn.Linear)][0]
+    assert hidden.out_features == cfg.hidden_dim
+
+
+# --- the shift's configuration reaches the module ---------------------------------------------------
+def test_shiftnorm_shift_starts_at_the_configured_mu_sigma_and_pad():
+    a, _ = _shiftnorm("agent.model.shift_pad=3", "agent.model.mu_init=0.5", "agent.model.sigma_init=1.7")
+    assert a.aug.pad == 3
+    torch.testing.assert_close(a.aug.mu.detach(), torch.full((2,), 0.5))
+    torch.testing.assert_close(a.aug.sigma.detach(), torch.full((2,), 1.7))
+
+
+# --- periods and phases -----------------------------------------------------------------------------
+def _sac_batch(env_steps: int):
+    b = random_batch(OBS, ACTION_DIM, batch_size=8, seed=env_steps)
+    return replace(b, env_steps=env_steps, frames=2 * env_steps)
+
+
+@pytest.mark.parametrize(("env_steps", "updates"), [(4, True), (5, False)])
+def test_sac_soft_updates_its_targets_only_every_critic_target_update_every_steps(env_steps, updates):
+    a = _sac(period=2)
+    with torch.no_grad():  # targets off their online nets, so a soft update moves them
+        for p in [*a.critic_target.parameters(), *a.encoder_target.parameters()]:
+            p.add_(0.5)
+    pairs = [(a.critic_target, a.critic, 0.01), (a.encoder_target, a.encoder, 0.05)]
+    old = [[p.detach().clone() for p in target.parameters()] for target, _, _ in pairs]
+    fit_on(a, [_sac_batch(env_steps)])
+    for (target, online, tau), olds in zip(pairs, old, strict=True):
+        for t, o, t0 in zip(target.parameters(), online.parameters(), olds, strict=True):
+            expected = (1 - tau) * t0 + tau * o.detach() if updates else t0
+            torch.testing.assert_close(t.detach(), expected, rtol=1e-6, atol=1e-7)
+
+
+def test_sac_target_entropy_is_minus_the_action_dim_unless_configured():
+    assert _sac().target_entropy == -float(ACTION_DIM)
+    assert _sac(target_entropy=-0.5).target_entropy == -0.5
+
+
+def _spread(agent, env_step: int, n: int = 300) -> float:
+    obs = np.random.default_rng(0).integers(0, 256, OBS, dtype=np.uint8)
+    torch.manual_seed(1)
+    return float(np.stack([agent.act(obs, env_step, eval_mode=False) for _ in range(n)]).std(axis=0).min())
+
+
+@pytest.mark.parametrize("name", ["drqv2", "sac", "shiftnorm"])
+def test_actions_are_uniform_exactly_before_num_expl_steps(name):
+    """Uniform on [-1, 1] has std 0.577; after the phase, DrQ-v2's noise (stddev 0.05 here) and SAC's
+    squashed Gaussian at init (std ~exp(0) squashed, then tanh'd: well below uniform's for the same
+    state, measured 0.2-0.45) are narrower."""
+    if name == "drqv2":
+        agent = _drqv2(num_expl_steps=10)
+    elif name == "sac":
+        agent = _sac(num_expl_steps=10)
+    else:
+        agent, _ = _shiftnorm(
+            "agent.model.num_expl_steps=10",
+            "task.stddev_schedule.init=0.05",
+            "task.stddev_schedule.final=0.05",
+        )
+    assert _spread(agent, 9) == pytest.approx(1 / np.sqrt(3), abs=0.06)
+    assert _spread(agent, 10) < 0.5
+
+
+# --- ShiftNorm's BatchNorm modes in an update -------------------------------------------------------
+def _target_critic_input(agent, batch) -> torch.Tensor:
+    """The next-observation features the target critic reads in one update, from a fixed seed."""
+    seen: list[torch.Tensor] = []
+    agent.critic_target.register_forward_pre_hook(lambda module, args: seen.append(args[0].detach().clone()))
+    torch.manual_seed(5)
+    fit_on(agent, [batch])
+    return seen[0]
+
+
+@pytest.mark.parametrize("mode", ["train", "eval"])
+def test_update_bn_mode_decides_whether_next_features_depend_on_the_rest_of_the_batch(mode):
+    """With batch statistics ("train", the default) the encoder normalizes the next observations'
+    views over the batch, so sample 0's features move when the other samples change; with running
+    statistics ("eval") they do not."""
+    overrides = [f"agent.model.update_bn_mode={mode}", "agent.model.use_similarity_eq8=false"]
+    b = random_batch(OBS, ACTION_DIM, batch_size=8, seed=3)
+    other = replace(b, next_obs=torch.cat([b.next_obs[:1], b.next_obs[1:] // 2]))
+    features = []
+    for batch in (b, other):
+        agent, _ = _shiftnorm(*overrides)
+        features.append(_target_critic_input(agent, batch))
+    assert features[0].shape[:2] == (2, 8)  # (K views, B)
+    moved = (features[0][:, 0] - features[1][:, 0]).abs().max().item()
+    if mode == "eval":
+        assert moved == 0.0
+    else:
+        assert moved > 1e-3
+
+
+def test_update_bn_mode_eval_puts_every_target_and_momentum_net_in_eval_mode():
+    agent, _ = _shiftnorm("agent.model.update_bn_mode=eval")
+    agent.train()
+    agent.set_target_bn_modes()
+    for net in (agent.critic_target, agent.momentum_encoder, agent.momentum_trunk):
+        assert not any(m.training for m in net.modules())
+
+
+# --- bad values of ShiftNorm's own options ----------------------------------------------------------
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("agent.model.aug_optimizer=rmsprop", "aug_optimizer='rmsprop': allowed 'sgd' or 'adam'"),
+        ("agent.model.update_bn_mode=frozen", "update_bn_mode='frozen': allowed 'train' or 'eval'"),
+        ("agent.model.num_views=0", "num_views must be >= 1, got 0"),
+        ("agent.model.batchstats_ref_rate=0", r"batchstats_ref_rate must be in \(0, 1\], got 0"),
+        ("agent.model.batchstats_ref_rate=1.5", r"batchstats_ref_rate must be in \(0, 1\], got 1.5"),
+        ("agent.model.sigma_init=0", "sigma_init must be > 0 pixels, got 0"),
+    ],
+)
+def test_shiftnorm_rejects_bad_options_by_name(override, message):
+    with pytest.raises(Exception, match=message):
+        _shiftnorm(override)
+
+
+@pytest.mark.parametrize("override", ["agent.model.num_views=1", "agent.model.batchstats_ref_rate=1.0"])
+def test_shiftnorm_accepts_the_edges_of_its_ranges(override):
+    _shiftnorm(override)
