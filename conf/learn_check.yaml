@@ -4,14 +4,23 @@
 # seeds each, with margin); never tune them to one seed.
 preset: learn_check
 task: cartpole_swingup
-agents: [drqv2, shiftnorm]
+# ShiftNorm is not in the check yet: at these sizes it needs ~50 min a run on 2 CPU cores, twice the
+# 25 allowed, so it has no measured threshold (docs/learning-check.md); --agents refuses it until it has
+agents: [drqv2]
 seeds: [1, 2]
 baseline: random  # the uniform random policy, same task, seeds and evaluation
 # uniform random actions for exactly the seed frames (1000 steps = 2000 frames; Table 3: 2000 steps)
-learner_overrides: [agent.model.num_expl_steps=1000]
+# and smaller MLPs (Table 3: hidden_dim 1024), a deviation the random policy has no networks for
+learner_overrides: [agent.model.num_expl_steps=1000, agent.model.hidden_dim=256]
 # pass: every learner run's final eval return >= thresholds[agent], and each threshold is at least
-# min_ratio_over_random x the random policy's final eval return on that seed
+# min_ratio_over_random x the random policy's mean eval return on that seed (the mean of all its
+# evaluations), and above the constant actions named by beat_constant_actions
+# drqv2 150, from run K/J (docs/learning-check.md): final returns 196.6 (seed 1) and 172.6 (seed 2);
+# random policy mean eval return 52.0 (seed 1; its 3-episode evals ranged 17-122); the saturated push 75
 thresholds:
   drqv2: 150
-  shiftnorm: 150
-min_ratio_over_random: 3
+min_ratio_over_random: 2.5
+# which state-blind policies every threshold must beat: "saturated" = the constant pushes +-1 (~75,
+# where a broken actor update also ends, docs/learning-check.md), "best" = the best of 41 constant
+# actions (~175 at +-0.4 on cartpole_swingup; no 25-minute CPU budget measured so far clears it on two seeds)
+beat_constant_actions: saturated

@@ -57,6 +57,10 @@ def _result(agent: str, seed: int, final: float, status: str = "FINISHED") -> Ru
     return RunResult(agent, seed, "id", status, 0, 1.0, [(0, 10.0), (10000, final)])
 
 
+def _steady(agent: str, seed: int, value: float) -> RunResult:
+    return RunResult(agent, seed, "id", "FINISHED", 0, 1.0, [(0, value), (10000, value)])
+
+
 def test_judge_passes_healthy_runs_and_names_each_failure() -> None:
     check = {**CHECK, "thresholds": {"drqv2": 150, "shiftnorm": 120}, "min_ratio_over_random": 3}
     randoms = [_result("random", 1, 30.0), _result("random", 2, 35.0)]
@@ -71,11 +75,15 @@ def test_judge_passes_healthy_runs_and_names_each_failure() -> None:
     assert len(crashed) == 1 and crashed[0].startswith("drqv2 seed 1: run FAILED")
 
     # a threshold that a lucky random policy could reach does not count as evidence
-    lucky = [_result("random", 1, 55.0), _result("drqv2", 1, 400.0)]
+    lucky = [_steady("random", 1, 55.0), _result("drqv2", 1, 400.0)]
     assert judge(check, lucky, blind) == [
-        "drqv2: threshold 150 is below 3x the random policy's 55.0 on seed 1; "
+        "drqv2: threshold 150 is below 3x the random policy's mean eval return 55.0 on seed 1; "
         "the check cannot tell learning from chance"
     ]
+    # the random policy does not learn: its return is the mean of all its evaluations, not one lucky
+    # last evaluation (measured: 3-episode means of 17 to 122 in one run)
+    noisy = RunResult("random", 1, "id", "FINISHED", 0, 1.0, [(0, 20.0), (10000, 20.0), (20000, 80.0)])
+    assert judge(check, [noisy, _result("drqv2", 1, 160.0)], blind) == []
     # nor does one that a constant action reaches without looking at the pixels
     assert judge(check, [*randoms, _result("shiftnorm", 2, 300.0)], {2: 120.0}) == [
         "shiftnorm: threshold 120 is not above 120.0, what a constant action scores on seed 2; "
@@ -89,6 +97,14 @@ def test_best_constant_action_return_on_cartpole_swingup() -> None:
     ends = best_constant_action_return("cartpole_swingup", 1, episodes=1, levels=2)
     assert 70.0 < ends < 80.0
     assert 165.0 < best_constant_action_return("cartpole_swingup", 1, episodes=1) < 185.0
+
+
+def test_the_check_config_names_which_constant_actions_to_beat(tmp_path: Path) -> None:
+    assert CHECK["beat_constant_actions"] in ("saturated", "best")
+    bad = {**CHECK, "beat_constant_actions": "some"}
+    OmegaConf.save(OmegaConf.create(bad), tmp_path / "check.yaml")
+    with pytest.raises(ValueError, match=r"beat_constant_actions='some' \(allowed: saturated, best\)"):
+        load_check_config(tmp_path / "check.yaml")
 
 
 def test_thresholds_are_set_for_every_agent_of_the_check() -> None:
@@ -149,14 +165,15 @@ def test_the_command_rejects_an_agent_without_threshold(tmp_path: Path) -> None:
     )
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == [
-        "shiftnorm-learn-check: --agents sac: no threshold (allowed: drqv2, shiftnorm)"
+        "shiftnorm-learn-check: --agents sac: no threshold (allowed: drqv2)"
     ]
     assert not list(tmp_path.iterdir())  # nothing written
 
 
 @pytest.mark.learning
-def test_drqv2_and_shiftnorm_learn_cartpole_swingup(tmp_path: Path) -> None:
-    """The learning check itself (`make learn-check` runs the same command): ~1.5 h on 2 CPU cores."""
+def test_drqv2_learns_cartpole_swingup(tmp_path: Path) -> None:
+    """The learning check itself (`make learn-check` runs the same command): ~1 h on 2 CPU cores
+    (per seed: the random policy ~5 min, DrQ-v2 ~25 min)."""
     proc = subprocess.run(
         [sys.executable, "-m", "shiftnorm.learn_check", "--work", str(tmp_path)],
         check=False,

@@ -282,3 +282,102 @@ def test_shiftnorm_rejects_bad_options_by_name(override, message):
 @pytest.mark.parametrize("override", ["agent.model.num_views=1", "agent.model.batchstats_ref_rate=1.0"])
 def test_shiftnorm_accepts_the_edges_of_its_ranges(override):
     _shiftnorm(override)
+
+
+# --- what one update logs: the values users watch in MLflow ---------------------------------------
+def test_shiftnorm_logs_mu_and_sigma_per_axis_and_their_drift_from_the_initial_values():
+    """The update moves mu, rho by ~2e-6 (F.1's aug_lr): the logged values are the set ones to 1e-4."""
+    agent, _ = _shiftnorm("agent.model.mu_init=0.5", "agent.model.sigma_init=2.0")
+    with torch.no_grad():
+        agent.aug.mu.copy_(torch.tensor([0.7, -0.2]))
+        agent.aug.rho.copy_(torch.log(torch.expm1(torch.tensor([1.5, 3.0]))))  # sigma = (1.5, 3.0)
+    fit_on(agent, [random_batch(OBS, ACTION_DIM, batch_size=8, seed=4)])
+    logged = agent._last_logged
+    expected = {
+        "aug/mu_x": 0.7,
+        "aug/mu_y": -0.2,
+        "aug/sigma_x": 1.5,
+        "aug/sigma_y": 3.0,
+        "aug/mu_drift": float(np.hypot(0.7 - 0.5, -0.2 - 0.5)),
+        "aug/sigma_drift": float(np.hypot(1.5 - 2.0, 3.0 - 2.0)),
+    }
+    for key, value in expected.items():
+        assert logged[key] == pytest.approx(value, abs=1e-4), key
+
+
+@pytest.mark.parametrize("name", ["drqv2", "sac", "shiftnorm"])
+def test_one_update_logs_the_batch_reward_and_the_agents_own_diagnostics(name):
+    b = random_batch(OBS, ACTION_DIM, batch_size=8, seed=6)  # env step 5000
+    agent = {"drqv2": _drqv2, "sac": _sac}.get(name, lambda: _shiftnorm()[0])()
+    fit_on(agent, [b])
+    logged = agent._last_logged
+    assert logged["train/batch_reward"] == pytest.approx(b.reward.mean().item(), rel=1e-6)
+    assert {"train/critic_q", "train/critic_target_q", "train/critic_loss", "train/actor_loss"} <= set(logged)
+    if name == "sac":
+        assert logged["train/alpha"] == pytest.approx(agent.alpha.item(), rel=1e-3)
+    else:
+        assert logged["train/stddev"] == pytest.approx(agent.stddev_schedule(b.env_steps))
+
+
+# --- ShiftNorm's options that change what the update or acting computes -----------------------------
+@pytest.mark.parametrize("mean_shift", [True, False])
+def test_shiftnorm_acts_on_the_mean_shifted_observation_only_when_asked(mean_shift):
+    agent, _ = _shiftnorm(f"agent.model.act_with_mean_shift={str(mean_shift).lower()}")
+    with torch.no_grad():
+        agent.aug.mu.copy_(torch.tensor([2.0, -1.0]))
+    agent.eval()
+    obs = random_batch(OBS, ACTION_DIM, batch_size=4, seed=7).obs.float()
+    with torch.no_grad():
+        seen = agent.encode_for_acting(obs)
+        shifted, plain = agent.encoder(agent.aug.mean_shift(obs)), agent.encoder(obs)
+    assert not torch.allclose(shifted, plain)
+    torch.testing.assert_close(seen, shifted if mean_shift else plain)
+
+
+def _first_conv_grad(*overrides: str) -> torch.Tensor:
+    agent, _ = _shiftnorm(*overrides)
+    torch.manual_seed(8)
+    fit_on(agent, [random_batch(OBS, ACTION_DIM, batch_size=8, seed=8)])
+    return agent.encoder.convs[0].weight.grad.clone()
+
+
+def test_batchstats_grad_to_encoder_adds_eq9_to_the_encoder_gradient():
+    without = _first_conv_grad("agent.model.batchstats_grad_to_encoder=false")
+    with_eq9 = _first_conv_grad("agent.model.batchstats_grad_to_encoder=true")
+    assert (with_eq9 - without).norm() > 1e-3 * without.norm()
+
+
+def test_eq9s_unshifted_forward_leaves_the_batchnorm_running_statistics_alone():
+    """With and without Eq. 9 the update draws the same shifts and runs the same tracked forwards
+    (the shifted views, the next observations' views); Eq. 9 adds an untracked one."""
+    buffers = []
+    for eq9 in ("true", "false"):
+        agent, _ = _shiftnorm(f"agent.model.use_batchstats_eq9={eq9}")
+        torch.manual_seed(9)
+        fit_on(agent, [random_batch(OBS, ACTION_DIM, batch_size=8, seed=9)])
+        buffers.append([(n.running_mean.clone(), n.running_var.clone()) for n in agent.encoder.norms])
+    assert buffers[0][0][0].abs().sum() > 0  # the update did move them
+    for (m1, v1), (m2, v2) in zip(*buffers, strict=True):
+        torch.testing.assert_close(m1, m2)
+        torch.testing.assert_close(v1, v2)
+
+
+def test_ddpg_and_the_shift_refuse_what_they_cannot_do():
+    from shiftnorm.agents.ddpg import DDPG
+    from shiftnorm.aug.random_shift import shift_by_pixels
+
+    with pytest.raises(ValueError, match="DDPG has no augmentation: shift_pad must be 0, got 4"):
+        DDPG(
+            obs_shape=OBS,
+            action_shape=(ACTION_DIM,),
+            lr=LR,
+            feature_dim=16,
+            hidden_dim=32,
+            critic_target_tau=0.01,
+            stddev_schedule={"init": 1.0, "final": 0.1, "duration_steps": 100},
+            stddev_clip=0.3,
+            num_expl_steps=0,
+            shift_pad=4,
+        )
+    with pytest.raises(ValueError, match="square images expected, got 8x6"):
+        shift_by_pixels(torch.zeros(1, 3, 8, 6), torch.zeros(1, 2), pad=2)

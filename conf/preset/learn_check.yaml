@@ -1,24 +1,27 @@
 # @package _global_
 # The learning check's runs (`shiftnorm-learn-check`, docs/learning-check.md): a budget that 2 CPU
-# cores finish in minutes, with the paper's networks and update. NOT a paper setting; its deviations:
-# batch 32 (Table 3: 256), 2000 seed frames (Table 3: 4000; with num_expl_steps 1000 for the
-# learners, set in conf/learn_check.yaml), shadows off (other pixels), bf16 autocast and
-# channels-last (the fast CPU mode), 3 evaluation episodes every 2000 frames (F.1: 10 every 20k).
+# cores finish in ~25 minutes for DrQ-v2. NOT a paper setting; its deviations: 48x48 images (Table 3:
+# 84), batch 64 (Table 3: 256), 2000 seed frames (Table 3: 4000; with num_expl_steps 1000 and
+# hidden_dim 256 (Table 3: 1024) for the learners, set in conf/learn_check.yaml), 60k frames, shadows
+# off (other pixels), bf16 autocast and channels-last (the fast CPU mode), 3 evaluation episodes every
+# 10k frames on their own thread (F.1: 10 every 20k).
 task:
-  num_train_frames: 10000
+  num_train_frames: 60000
 agent:
   replay:
-    batch_size: 32
+    batch_size: 64
   loop:
     num_seed_frames: 2000
 env:
+  image_size: 48
   render:
     shadows: false
 trainer:
   precision: bf16-mixed
 perf:
   channels_last: true
-eval_every_frames: 2000
+  concurrent_eval: true
+eval_every_frames: 10000
 num_eval_episodes: 3
 log_every_frames: 1000
 checkpoint:

@@ -4,10 +4,12 @@ It trains each agent of ``conf/learn_check.yaml`` on each of its seeds with the 
 (``python -m shiftnorm.train``: env, replay, stream, module, MLflow), and the uniform random policy
 (``agent=random``) on the same task and seeds. Each run's evaluation curve is read back from its MLflow
 run and written as a CSV. The check passes when every learning run's final evaluation return reaches
-its agent's threshold, and every threshold is at least ``min_ratio_over_random`` times the random
-policy's final return on that seed. Exit 0 on pass, 1 on fail, 2 on bad arguments.
+its agent's threshold, every threshold is at least ``min_ratio_over_random`` times the random
+policy's mean evaluation return on that seed, and above the return of the constant actions named by
+``beat_constant_actions``. Exit 0 on pass, 1 on fail, 2 on bad arguments.
 
-It takes about an hour and a half on 2 CPU cores (docs/learning-check.md), so it stays out of CI.
+DrQ-v2 takes ~25 minutes a run on 2 CPU cores, ShiftNorm about twice that (docs/learning-check.md),
+so it stays out of CI.
 """
 
 from __future__ import annotations
@@ -46,12 +48,21 @@ class RunResult:
     def final_return(self) -> float | None:
         return self.curve[-1][1] if self.curve else None
 
+    @property
+    def mean_return(self) -> float | None:
+        return float(np.mean([v for _, v in self.curve])) if self.curve else None
+
 
 def load_check_config(path: Path) -> dict[str, Any]:
     cfg = OmegaConf.to_container(OmegaConf.load(path), resolve=True)
-    for key in ("preset", "task", "agents", "seeds", "baseline", "thresholds", "min_ratio_over_random"):
+    keys = ("preset", "task", "agents", "seeds", "baseline", "thresholds", "min_ratio_over_random")
+    for key in (*keys, "beat_constant_actions"):
         if key not in cfg:
             raise ValueError(f"{path}: missing key {key!r}")
+    if cfg["beat_constant_actions"] not in ("saturated", "best"):
+        raise ValueError(
+            f"{path}: beat_constant_actions={cfg['beat_constant_actions']!r} (allowed: saturated, best)"
+        )
     missing = [a for a in cfg["agents"] if a not in cfg["thresholds"]]
     if missing:
         raise ValueError(f"{path}: thresholds has no value for {', '.join(missing)}")
@@ -154,11 +165,13 @@ def write_curve(result: RunResult, folder: Path) -> Path:
     return path
 
 
-def judge(check: dict[str, Any], results: list[RunResult], constant_best: dict[int, float]) -> list[str]:
-    """The check's failures, one line each (empty: passed). ``constant_best``: seed -> the best
-    constant action's return (``best_constant_action_return``), which every threshold must exceed."""
+def judge(check: dict[str, Any], results: list[RunResult], constant: dict[int, float]) -> list[str]:
+    """The check's failures, one line each (empty: passed). ``constant``: seed -> the return of the
+    constant actions every threshold must exceed (``beat_constant_actions``, see main).
+    The random policy does not learn, so its return is the mean over all its evaluations: the
+    final one alone is a 3-episode mean that ranged 17-122 across one run (docs/learning-check.md)."""
     failures = []
-    random_final = {r.seed: r.final_return for r in results if r.agent == check["baseline"]}
+    random_mean = {r.seed: r.mean_return for r in results if r.agent == check["baseline"]}
     ratio = float(check["min_ratio_over_random"])
     for r in results:
         if r.status != "FINISHED" or r.final_return is None:
@@ -169,13 +182,13 @@ def judge(check: dict[str, Any], results: list[RunResult], constant_best: dict[i
         if r.agent == check["baseline"]:
             continue
         threshold = float(check["thresholds"][r.agent])
-        base = random_final.get(r.seed)
+        base = random_mean.get(r.seed)
         if base is not None and threshold < ratio * max(base, 0.0):
             failures.append(
-                f"{r.agent}: threshold {threshold:g} is below {ratio:g}x the random policy's "
-                f"{base:.1f} on seed {r.seed}; the check cannot tell learning from chance"
+                f"{r.agent}: threshold {threshold:g} is below {ratio:g}x the random policy's mean "
+                f"eval return {base:.1f} on seed {r.seed}; the check cannot tell learning from chance"
             )
-        blind = constant_best.get(r.seed)
+        blind = constant.get(r.seed)
         if blind is not None and threshold <= blind:
             failures.append(
                 f"{r.agent}: threshold {threshold:g} is not above {blind:.1f}, what a constant action "
@@ -249,18 +262,39 @@ def main(argv: list[str] | None = None) -> None:
                 result = run_one(check, agent, seed, args.work, args.overrides)
             write_curve(result, curves)
             results.append(result)
-    episodes = int(compose_config([f"preset={check['preset']}", *args.overrides]).num_eval_episodes)
+    conclude(check, results, seeds, args.work, curves, args.overrides)
+
+
+def conclude(
+    check: dict[str, Any],
+    results: list[RunResult],
+    seeds: list[int],
+    work: Path,
+    curves: Path,
+    overrides: list[str],
+) -> None:
+    """Judge the runs against the thresholds, the random policy and the constant actions; print, write
+    <work>/learn-check.json and exit 1 on a failure."""
+    episodes = int(compose_config([f"preset={check['preset']}", *overrides]).num_eval_episodes)
     constant_best = {seed: best_constant_action_return(check["task"], seed, episodes) for seed in seeds}
-    failures = judge(check, results, constant_best)
+    saturated = {seed: best_constant_action_return(check["task"], seed, episodes, levels=2) for seed in seeds}
+    must_beat = saturated if check["beat_constant_actions"] == "saturated" else constant_best
+    failures = judge(check, results, must_beat)
     lines = summary_lines(check, results)
-    lines += [f"best constant action, seed {seed}: {value:.1f}" for seed, value in constant_best.items()]
+    lines += [
+        f"seed {seed}: constant action +-1 (the saturated push) {saturated[seed]:.1f}, "
+        f"best constant action {constant_best[seed]:.1f}"
+        for seed in seeds
+    ]
     report = {
         "passed": not failures,
         "failures": failures,
+        "beat_constant_actions": check["beat_constant_actions"],
+        "saturated_push_return": saturated,
         "best_constant_action_return": constant_best,
         "runs": [asdict(r) for r in results],
     }
-    (args.work / "learn-check.json").write_text(json.dumps(report, indent=2))
+    (work / "learn-check.json").write_text(json.dumps(report, indent=2))
     print("\n".join(lines))
     if failures:
         print("LEARNING CHECK FAILED:\n  " + "\n  ".join(failures))
