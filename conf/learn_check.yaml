@@ -16,11 +16,12 @@ learner_overrides: [agent.model.num_expl_steps=1000, agent.model.hidden_dim=256]
 # min_ratio_over_random x the random policy's mean eval return on that seed (the mean of all its
 # evaluations), and above the constant actions named by beat_constant_actions
 # drqv2 150, from run K/J (docs/learning-check.md): final returns 196.6 (seed 1) and 172.6 (seed 2);
-# random policy mean eval return 52.0 (seed 1; its 3-episode evals ranged 17-122); the saturated push 75
+# random policy mean eval returns 52.0 and 58.5 (its 3-episode evals ranged 11-122); the saturated push 75;
+# the actor-sign-flipped update 0.7
 thresholds:
   drqv2: 150
 min_ratio_over_random: 2.5
 # which state-blind policies every threshold must beat: "saturated" = the constant pushes +-1 (~75,
-# where a broken actor update also ends, docs/learning-check.md), "best" = the best of 41 constant
+# where every run sits early on, docs/learning-check.md), "best" = the best of 41 constant
 # actions (~175 at +-0.4 on cartpole_swingup; no 25-minute CPU budget measured so far clears it on two seeds)
 beat_constant_actions: saturated

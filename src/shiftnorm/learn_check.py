@@ -206,7 +206,8 @@ def summary_lines(check: dict[str, Any], results: list[RunResult]) -> list[str]:
         f"{'agent':<12}{'seed':>5}{'final return':>14}{'threshold':>11}{'minutes':>9}  curve (frame: return)"
     ]
     for r in results:
-        threshold = check["thresholds"].get(r.agent, "-")
+        baseline_mean = f"mean {r.mean_return:.1f}" if r.agent == check["baseline"] and r.curve else "-"
+        threshold = check["thresholds"].get(r.agent, baseline_mean)  # the random policy: its mean
         final = "-" if r.final_return is None else f"{r.final_return:.1f}"
         points = ", ".join(f"{f // 1000}k: {v:.0f}" for f, v in r.curve)
         lines.append(f"{r.agent:<12}{r.seed:>5}{final:>14}{threshold!s:>11}{r.wall_s / 60:>9.1f}  {points}")
