@@ -26,9 +26,8 @@ LR = 3e-4  # not Adam's default 1e-3, so a dropped lr= shows
 ALPHA_LR, ALPHA_BETAS = 2e-3, (0.5, 0.999)  # SAC-AE's temperature optimizer (not Adam's betas)
 
 
-def _drqv2(num_expl_steps: int = 0) -> DrQV2:
-    torch.manual_seed(0)
-    return DrQV2(
+def _drqv2_kwargs(num_expl_steps: int = 0) -> dict:
+    return dict(
         obs_shape=OBS,
         action_shape=(ACTION_DIM,),
         lr=LR,
@@ -40,6 +39,11 @@ def _drqv2(num_expl_steps: int = 0) -> DrQV2:
         num_expl_steps=num_expl_steps,
         shift_pad=4,
     )
+
+
+def _drqv2(num_expl_steps: int = 0) -> DrQV2:
+    torch.manual_seed(0)
+    return DrQV2(**_drqv2_kwargs(num_expl_steps))
 
 
 def _sac(num_expl_steps: int = 0, target_entropy: float | None = None, period: int = 2) -> SAC:
@@ -367,17 +371,6 @@ def test_ddpg_and_the_shift_refuse_what_they_cannot_do():
     from shiftnorm.aug.random_shift import shift_by_pixels
 
     with pytest.raises(ValueError, match="DDPG has no augmentation: shift_pad must be 0, got 4"):
-        DDPG(
-            obs_shape=OBS,
-            action_shape=(ACTION_DIM,),
-            lr=LR,
-            feature_dim=16,
-            hidden_dim=32,
-            critic_target_tau=0.01,
-            stddev_schedule={"init": 1.0, "final": 0.1, "duration_steps": 100},
-            stddev_clip=0.3,
-            num_expl_steps=0,
-            shift_pad=4,
-        )
+        DDPG(**_drqv2_kwargs())  # shift_pad=4
     with pytest.raises(ValueError, match="square images expected, got 8x6"):
         shift_by_pixels(torch.zeros(1, 3, 8, 6), torch.zeros(1, 2), pad=2)

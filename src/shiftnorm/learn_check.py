@@ -167,7 +167,7 @@ def write_curve(result: RunResult, folder: Path) -> Path:
 
 def judge(check: dict[str, Any], results: list[RunResult], constant: dict[int, float]) -> list[str]:
     """The check's failures, one line each (empty: passed). ``constant``: seed -> the return of the
-    constant actions every threshold must exceed (``beat_constant_actions``, see main).
+    constant actions every threshold must exceed (``beat_constant_actions``, see ``conclude``).
     The random policy does not learn, so its return is the mean over all its evaluations: the
     final one alone is a 3-episode mean that ranged 17-122 across one run (docs/learning-check.md)."""
     failures = []
