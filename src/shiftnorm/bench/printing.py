@@ -12,7 +12,8 @@ def print_machine(result: dict[str, Any]) -> None:
     print(f"{result['date']}  {m['cpu']}, {m['cpu_cores']} cores, torch {m['torch']}, device {m['device']}")
     print(
         f"load average before {result['load_before']}, after {result['load_after']}; torch threads "
-        f"{m['torch_threads']}, OMP_WAIT_POLICY={m['OMP_WAIT_POLICY']}, MUJOCO_GL={m['MUJOCO_GL']}"
+        f"{m['torch_threads']}, OMP_WAIT_POLICY={m['OMP_WAIT_POLICY']}, MUJOCO_GL={m['MUJOCO_GL']}, "
+        f"malloc {m.get('malloc')}"
     )
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -35,6 +37,42 @@ class _NCHWWithChannelsLastGrad(torch.autograd.Function):
 def flatten_features(h: torch.Tensor, channels_last: bool) -> torch.Tensor:
     """(B, C, H, W) -> (B, C*H*W) in NCHW order, whatever the memory format."""
     return (_NCHWWithChannelsLastGrad.apply(h) if channels_last else h).flatten(1)
+
+
+class _ChannelMeanVar(torch.autograd.Function):
+    """Per-channel mean and unbiased variance of a (N, C, H, W) batch, in fp32 whatever its dtype.
+
+    Two passes (the mean, then the sum of squared deviations), each a plain sum: torch.var's
+    one-pass (Welford) reduction took 2.5x (NCHW) to 4x (channels-last) longer at these sizes, and
+    its autograd graph keeps more intermediates. Backward is the closed form d mean/dh = 1/n,
+    d var/dh = 2 (h - mean) / (n - 1), in one fused multiply-add.
+    """
+
+    @staticmethod
+    def forward(ctx: Any, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        n = h.numel() // h.shape[1]
+        mean = h.sum(dim=(0, 2, 3), dtype=torch.float32) / n
+        centred = h - mean.view(1, -1, 1, 1)  # fp32 for bf16 h too (type promotion)
+        var = centred.square_().sum(dim=(0, 2, 3)) / (n - 1)
+        ctx.save_for_backward(h, mean)
+        return mean, var
+
+    @staticmethod
+    def backward(ctx: Any, grad_mean: torch.Tensor, grad_var: torch.Tensor) -> torch.Tensor:
+        h, mean = ctx.saved_tensors
+        n = h.numel() // h.shape[1]
+        per_channel = (1, -1, 1, 1)
+        grad = torch.addcmul(
+            (grad_mean / n).view(per_channel),
+            h - mean.view(per_channel),
+            (grad_var * (2.0 / (n - 1))).view(per_channel),
+        )
+        return grad.to(h.dtype)
+
+
+def channel_mean_var(h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Eq. 9's statistics of one layer: fp32 channel means and unbiased variances over (N, H, W)."""
+    return _ChannelMeanVar.apply(h)
 
 
 def conv_output_size(image_size: int, num_layers: int = 4) -> int:
@@ -98,11 +136,8 @@ class BatchNormConvEncoder(nn.Module):
         stats = []
         for conv, norm in zip(self.convs, self.norms, strict=True):
             h = torch.relu(conv(h))
-            if with_stats:
-                # in fp32 even under bf16 autocast: Eq. 9 takes small differences of these statistics
-                # (a no-op for fp32 activations)
-                h32 = h.float()
-                stats.append((h32.mean(dim=(0, 2, 3)), h32.var(dim=(0, 2, 3), unbiased=True)))
+            if with_stats:  # in fp32 under bf16 autocast: Eq. 9 takes small differences of them
+                stats.append(channel_mean_var(h))
             if track_running or not norm.training:
                 h = norm(h)
             else:  # batch statistics, running buffers untouched
