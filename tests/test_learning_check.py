@@ -18,7 +18,14 @@ from omegaconf import OmegaConf
 
 from shiftnorm.agents.random_policy import RandomAgent
 from shiftnorm.conf import CONF_DIR
-from shiftnorm.learn_check import RunResult, best_constant_action_return, judge, load_check_config, main
+from shiftnorm.learn_check import (
+    RunResult,
+    best_constant_action_return,
+    judge,
+    load_check_config,
+    main,
+    train_command,
+)
 
 CHECK = load_check_config(CONF_DIR / "learn_check.yaml")
 
@@ -105,6 +112,30 @@ def test_the_check_config_names_which_constant_actions_to_beat(tmp_path: Path) -
     OmegaConf.save(OmegaConf.create(bad), tmp_path / "check.yaml")
     with pytest.raises(ValueError, match=r"beat_constant_actions='some' \(allowed: saturated, best\)"):
         load_check_config(tmp_path / "check.yaml")
+
+
+def test_each_agent_gets_its_own_overrides_after_the_shared_ones(tmp_path: Path) -> None:
+    check = {
+        **CHECK,
+        "thresholds": {"drqv2": 150, "shiftnorm": 120},
+        "learner_overrides": ["agent.model.hidden_dim=256"],
+        "agent_overrides": {"shiftnorm": ["task.num_train_frames=30000", "perf.compile=true"]},
+    }
+    own = train_command(check, "shiftnorm", 1, tmp_path, ["seed=3"])
+    assert own[-4:] == [
+        "agent.model.hidden_dim=256",
+        "task.num_train_frames=30000",
+        "perf.compile=true",
+        "seed=3",
+    ]
+    drqv2 = train_command(check, "drqv2", 1, tmp_path, [])
+    assert drqv2[-1] == "agent.model.hidden_dim=256" and "perf.compile=true" not in drqv2
+    baseline = train_command(check, "random", 1, tmp_path, [])
+    assert not {"agent.model.hidden_dim=256", "perf.compile=true"} & set(baseline)
+
+    OmegaConf.save(OmegaConf.create({**check, "agent_overrides": {"sac": ["x=1"]}}), tmp_path / "c.yaml")
+    with pytest.raises(ValueError, match=r"agent_overrides names sac \(allowed: drqv2, shiftnorm\)"):
+        load_check_config(tmp_path / "c.yaml")
 
 
 def test_thresholds_are_set_for_every_agent_of_the_check() -> None:

@@ -46,6 +46,8 @@ def test_a_users_malloc_setting_and_the_opt_out_are_respected() -> None:
     user = probe(MALLOC_MMAP_MAX_="65536")
     assert user["malloc"] == "default (the user set MALLOC_MMAP_MAX_)"
     assert min(user["faults"][4:]) > 30_000, user  # glibc's default: every 64 MiB block mapped afresh
+    tunable = probe(GLIBC_TUNABLES="glibc.malloc.mmap_max=65536")
+    assert tunable["malloc"] == "default (the user set GLIBC_TUNABLES)"
     opted_out = probe(SHIFTNORM_MALLOC="default")
     assert opted_out["malloc"] == "default (SHIFTNORM_MALLOC=default)"
     assert min(opted_out["faults"][4:]) > 30_000, opted_out

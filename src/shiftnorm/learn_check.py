@@ -66,6 +66,11 @@ def load_check_config(path: Path) -> dict[str, Any]:
     missing = [a for a in cfg["agents"] if a not in cfg["thresholds"]]
     if missing:
         raise ValueError(f"{path}: thresholds has no value for {', '.join(missing)}")
+    per_agent = cfg.setdefault("agent_overrides", {})
+    unknown = [a for a in per_agent if a not in cfg["thresholds"]]
+    if unknown:
+        allowed = ", ".join(cfg["thresholds"])
+        raise ValueError(f"{path}: agent_overrides names {', '.join(unknown)} (allowed: {allowed})")
     return cfg
 
 
@@ -82,6 +87,7 @@ def train_command(check: dict[str, Any], agent: str, seed: int, work: Path, extr
     ]
     if agent != check["baseline"]:
         overrides += list(check.get("learner_overrides", []))
+        overrides += list(check.get("agent_overrides", {}).get(agent, []))  # this agent's own budget
     return [sys.executable, "-m", "shiftnorm.train", *overrides, *extra]
 
 

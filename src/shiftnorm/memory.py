@@ -12,19 +12,13 @@ CPU tuning guide's advice) do the same job for users who preload them.
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 import os
 import sys
 
 M_TRIM_THRESHOLD = -1  # mallopt(3): -1 disables trimming completely
 M_MMAP_MAX = -4  # mallopt(3): 0 disables mmap for large allocations
 # A user who tunes malloc keeps their setting (glibc reads these when the process starts).
-USER_MALLOC_SETTINGS = (
-    "MALLOC_MMAP_MAX_",
-    "MALLOC_TRIM_THRESHOLD_",
-    "MALLOC_MMAP_THRESHOLD_",
-    "GLIBC_TUNABLES",
-)
+USER_MALLOC_SETTINGS = ("MALLOC_MMAP_MAX_", "MALLOC_TRIM_THRESHOLD_", "MALLOC_MMAP_THRESHOLD_")
 OPT_OUT = "SHIFTNORM_MALLOC"  # "default": leave malloc as the C library configured it
 
 
@@ -33,13 +27,14 @@ def keep_freed_memory() -> str:
     if os.environ.get(OPT_OUT) == "default":
         return f"default ({OPT_OUT}=default)"
     user = [k for k in USER_MALLOC_SETTINGS if k in os.environ]
+    if "glibc.malloc." in os.environ.get("GLIBC_TUNABLES", ""):
+        user.append("GLIBC_TUNABLES")
     if user:
         return f"default (the user set {', '.join(user)})"
     if not sys.platform.startswith("linux"):
         return "default (not Linux)"
     try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        mallopt = libc.mallopt
+        mallopt = ctypes.CDLL(None).mallopt  # the C library Python itself runs on; no lookup subprocess
     except (OSError, AttributeError):  # musl and others have no mallopt
         return "default (no glibc mallopt)"
     mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
