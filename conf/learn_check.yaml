@@ -4,8 +4,10 @@
 # seeds each, with margin); never tune them to one seed.
 preset: learn_check
 task: cartpole_swingup
-# ShiftNorm is not in the check yet: at these sizes it needs ~50 min a run on 2 CPU cores, twice the
-# 25 allowed, so it has no measured threshold (docs/learning-check.md); --agents refuses it until it has
+# ShiftNorm is not in the check yet: at these sizes 25 minutes hold ~30k of its frames (compiled), and
+# at 30k its seed 1 stayed at the saturated push (run L, docs/learning-check.md), so it has no measured
+# threshold; --agents refuses it until it has. Its own budget would go in agent_overrides, e.g.
+# agent_overrides: {shiftnorm: [task.num_train_frames=30000, perf.compile=true]}
 agents: [drqv2]
 seeds: [1, 2]
 baseline: random  # the uniform random policy, same task, seeds and evaluation

@@ -8,8 +8,8 @@ its agent's threshold, every threshold is at least ``min_ratio_over_random`` tim
 policy's mean evaluation return on that seed, and above the return of the constant actions named by
 ``beat_constant_actions``. Exit 0 on pass, 1 on fail, 2 on bad arguments.
 
-DrQ-v2 takes ~25 minutes a run on 2 CPU cores, ShiftNorm about twice that (docs/learning-check.md),
-so it stays out of CI.
+DrQ-v2 takes ~25 minutes a run on 2 CPU cores; ShiftNorm has no budget yet that learns within that
+(docs/learning-check.md). The check stays out of CI.
 """
 
 from __future__ import annotations
