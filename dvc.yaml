@@ -24,6 +24,7 @@ stages:
       - src/shiftnorm/envs
       - src/shiftnorm/evaluation.py
       - src/shiftnorm/grid.py
+      - src/shiftnorm/memory.py
       - src/shiftnorm/nets
       - src/shiftnorm/paper.py
       - src/shiftnorm/pipeline.py
@@ -56,6 +57,7 @@ stages:
     deps:  # what `shiftnorm-report` imports (tests/test_dvc_deps.py), and the runs it reads
       - src/shiftnorm/__init__.py
       - src/shiftnorm/grid.py
+      - src/shiftnorm/memory.py
       - src/shiftnorm/paper.py
       - src/shiftnorm/report
       - src/shiftnorm/video.py
