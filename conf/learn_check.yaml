@@ -4,10 +4,10 @@
 # seeds each, with margin); never tune them to one seed.
 preset: learn_check
 task: cartpole_swingup
-# ShiftNorm is not in the check yet: at these sizes 25 minutes hold ~30k of its frames (compiled), and
-# at 30k its seed 1 stayed at the saturated push (run L, docs/learning-check.md), so it has no measured
-# threshold; --agents refuses it until it has. Its own budget would go in agent_overrides, e.g.
-# agent_overrides: {shiftnorm: [task.num_train_frames=30000, perf.compile=true]}
+# ShiftNorm is not in the check yet: one seed is measured at a budget that fits (run N: 191.6 at 20k
+# frames, eager, 15 min; compiled, run L stayed at the saturated push; docs/learning-check.md), so it
+# has no threshold; --agents refuses it until it has. Its own budget would go in agent_overrides, e.g.
+# agent_overrides: {shiftnorm: [task.num_train_frames=20000]}
 agents: [drqv2]
 seeds: [1, 2]
 baseline: random  # the uniform random policy, same task, seeds and evaluation
