@@ -4,9 +4,9 @@
 # seeds each, with margin); never tune them to one seed.
 preset: learn_check
 task: cartpole_swingup
-# ShiftNorm is not in the check yet: one seed is measured at a budget that fits (run N: 191.6 at 20k
-# frames, eager, 15 min; compiled, run L stayed at the saturated push; docs/learning-check.md), so it
-# has no threshold; --agents refuses it until it has. Its own budget would go in agent_overrides, e.g.
+# ShiftNorm is not in the check yet: two seeds are measured at a budget that fits (run N: 191.6 and
+# 185.4 at 20k frames, eager, 15 min each; docs/learning-check.md) but no broken-update run, so it has
+# no threshold; --agents refuses it until it has. Its own budget would go in agent_overrides, e.g.
 # agent_overrides: {shiftnorm: [task.num_train_frames=20000]}
 agents: [drqv2]
 seeds: [1, 2]
