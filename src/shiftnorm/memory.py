@@ -4,9 +4,10 @@ An update allocates and frees tensors of 30-130 MB (a batch of K*B feature maps)
 glibc serves each block above its mmap threshold (at most 32 MiB) with a fresh mmap and unmaps it on
 free, so every such tensor is zero-filled by the kernel page by page on first touch: measured here,
 that made a channel variance over a 110 MB tensor 2.5x slower and a whole update 1.7x slower
-(docs/benchmarks.md, "Page faults"). With mmap off and trimming off, freed blocks stay in the heap and
-are reused. It changes where tensors live, never what is computed. jemalloc or tcmalloc (the PyTorch
-CPU tuning guide's advice) do the same job for users who preload them.
+(docs/benchmarks.md, "Two things found and removed"). With mmap off and trimming off, freed
+blocks stay in the heap and are reused. It changes where tensors live, never what is computed.
+jemalloc or tcmalloc (the PyTorch CPU tuning guide's advice) do the same job for users who preload
+them.
 """
 
 from __future__ import annotations
