@@ -51,8 +51,8 @@ report: install
 docker-smoke:
 	bash scripts/docker_smoke.sh $(ARGS)
 
-# Does it learn? DrQ-v2 x 2 seeds and the random policy on cartpole_swingup (ShiftNorm: not yet), checked
-# against conf/learn_check.yaml's thresholds (~1 h on 2 quiet CPU cores; docs/learning-check.md).
+# Does it learn? DrQ-v2 and ShiftNorm x 2 seeds and the random policy on cartpole_swingup, checked
+# against conf/learn_check.yaml's thresholds (~1.5 h on 2 quiet CPU cores; docs/learning-check.md).
 learn-check: install
 	$(BIN)/shiftnorm-learn-check --work learn-check $(ARGS)
 

@@ -4,11 +4,11 @@
 # seeds each, with margin); never tune them to one seed.
 preset: learn_check
 task: cartpole_swingup
-# ShiftNorm is not in the check yet: two seeds are measured at a budget that fits (run N: 191.6 and
-# 185.4 at 20k frames, eager, 15 min each; docs/learning-check.md) but no broken-update run, so it has
-# no threshold; --agents refuses it until it has. Its own budget would go in agent_overrides, e.g.
-# agent_overrides: {shiftnorm: [task.num_train_frames=20000]}
-agents: [drqv2]
+# Each agent's own budget (appended after learner_overrides): ShiftNorm's update costs ~3x DrQ-v2's
+# here, so it trains 20k frames (~16 min a run, eager) where DrQ-v2 trains the preset's 60k (~25 min)
+agents: [drqv2, shiftnorm]
+agent_overrides:
+  shiftnorm: [task.num_train_frames=20000]
 seeds: [1, 2]
 baseline: random  # the uniform random policy, same task, seeds and evaluation
 # uniform random actions for exactly the seed frames (1000 steps = 2000 frames; Table 3: 2000 steps)
@@ -20,8 +20,11 @@ learner_overrides: [agent.model.num_expl_steps=1000, agent.model.hidden_dim=256]
 # drqv2 150, from run K/J (docs/learning-check.md): final returns 196.6 (seed 1) and 172.6 (seed 2);
 # random policy mean eval returns 52.0 and 58.5 (its 3-episode evals ranged 11-122); the saturated push 75;
 # the actor-sign-flipped update 0.7
+# shiftnorm 150, from run N (docs/learning-check.md): final returns 191.6 (seed 1) and 185.4 (seed 2)
+# at 20k frames; the actor-sign-flipped update (run O, seed 1) 0.02
 thresholds:
   drqv2: 150
+  shiftnorm: 150
 min_ratio_over_random: 2.5
 # which state-blind policies every threshold must beat: "saturated" = the constant pushes +-1 (~75,
 # where every run sits early on, docs/learning-check.md), "best" = the best of 41 constant

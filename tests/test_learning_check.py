@@ -153,6 +153,7 @@ def test_the_command_runs_each_agent_and_the_random_policy_and_fails_below_thres
         "agents": ["drqv2"],
         "seeds": [1],
         "thresholds": {"drqv2": 1.0e6},
+        "agent_overrides": {},
         "learner_overrides": [
             "agent.model.num_expl_steps=100",
             "agent.model.hidden_dim=32",
@@ -196,15 +197,15 @@ def test_the_command_rejects_an_agent_without_threshold(tmp_path: Path) -> None:
     )
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == [
-        "shiftnorm-learn-check: --agents sac: no threshold (allowed: drqv2)"
+        "shiftnorm-learn-check: --agents sac: no threshold (allowed: drqv2, shiftnorm)"
     ]
     assert not list(tmp_path.iterdir())  # nothing written
 
 
 @pytest.mark.learning
-def test_drqv2_learns_cartpole_swingup(tmp_path: Path) -> None:
-    """The learning check itself (`make learn-check` runs the same command): ~1 h on 2 CPU cores
-    (per seed: the random policy ~5 min, DrQ-v2 ~25 min)."""
+def test_both_agents_learn_cartpole_swingup(tmp_path: Path) -> None:
+    """The learning check itself (`make learn-check` runs the same command): ~1.5 h on 2 CPU cores
+    (per seed: the random policy ~5 min, DrQ-v2 ~25 min, ShiftNorm ~16 min)."""
     proc = subprocess.run(
         [sys.executable, "-m", "shiftnorm.learn_check", "--work", str(tmp_path)],
         check=False,
