@@ -122,7 +122,8 @@ say "training ${AGENTS[*]} side by side for at most ${train_s} s: $FRAMES frames
 pids=()
 for agent in "${AGENTS[@]}"; do
     # shellcheck disable=SC2086  # mode_args holds several overrides
-    OMP_NUM_THREADS=${OMP_NUM_THREADS:-$threads} timeout -k 40 -s TERM "$train_s" \
+    # env -u: shiftnorm-train prefers $MLFLOW_TRACKING_URI to mlflow.tracking_uri; these stores are the check's
+    env -u MLFLOW_TRACKING_URI OMP_NUM_THREADS="${OMP_NUM_THREADS:-$threads}" timeout -k 40 -s TERM "$train_s" \
         "$PY" -m shiftnorm.train task=$TASK agent="$agent" seed=$SEED resume=never \
         task.num_train_frames="$FRAMES" mlflow.tracking_uri="sqlite:///$WORK/$agent/mlflow.db" \
         mlflow.experiment_name=gpu-check checkpoint.dir="$WORK/$agent/checkpoints" checkpoint.every_frames=0 \

@@ -25,6 +25,7 @@ def dry_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, dict,
     out, work = tmp_path_factory.mktemp("out"), tmp_path_factory.mktemp("work")
     env = dict(os.environ, GPU_CHECK_DRY_RUN="1", OUT=str(out), GPU_CHECK_WORK=str(work))
     env["PYTHON"] = sys.executable
+    env["MLFLOW_TRACKING_URI"] = f"sqlite:///{work}/elsewhere.db"  # the script's runs keep their own stores
     proc = subprocess.run(
         ["bash", str(ROOT / "scripts" / "gpu_check.sh")], env=env, capture_output=True, text=True, timeout=600
     )
@@ -42,6 +43,7 @@ def test_the_dry_run_writes_checks_bench_and_both_runs(dry_run) -> None:
     assert rows[0]["seconds_per_update"] > 0
     assert set(report["runs"]) == {"drqv2", "shiftnorm"}
     assert report["info"]["dry_run"] == "1"
+    assert not (dry_run[1] / "elsewhere.db").exists()
     for name in ("gpu-check.log", "bench.log", "train-drqv2.log", "train-shiftnorm.log"):
         assert (out / name).stat().st_size > 0, name
 

@@ -146,8 +146,10 @@ def test_thresholds_are_set_for_every_agent_of_the_check() -> None:
 def test_the_command_runs_each_agent_and_the_random_policy_and_fails_below_threshold(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """A tiny real check: the random policy and DrQ-v2, one seed, a threshold no tiny run reaches."""
-    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    """A tiny real check: the random policy and DrQ-v2, one seed, a threshold no tiny run reaches.
+    A tracking URI in the environment (a user's server, say) must not take the runs from the check's store."""
+    elsewhere = tmp_path / "elsewhere.db"
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{elsewhere}")
     config = {
         **CHECK,
         "agents": ["drqv2"],
@@ -180,6 +182,7 @@ def test_the_command_runs_each_agent_and_the_random_policy_and_fails_below_thres
         ("drqv2", "FINISHED"),
     ]
     assert report["failures"][0].startswith("drqv2 seed 1: final eval return")
+    assert not elsewhere.exists()
     for name in ("random-s1", "drqv2-s1"):
         with (work / "curves" / f"{name}.csv").open() as f:
             rows = list(csv.DictReader(f))

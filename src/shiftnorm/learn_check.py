@@ -93,7 +93,9 @@ def train_command(check: dict[str, Any], agent: str, seed: int, work: Path, extr
 
 def run_one(check: dict[str, Any], agent: str, seed: int, work: Path, extra: list[str]) -> RunResult:
     cmd = train_command(check, agent, seed, work, extra)
-    env = dict(os.environ)
+    # The check reads its runs back from its own store: a tracking URI in the environment, which
+    # shiftnorm-train would prefer to mlflow.tracking_uri, would send them elsewhere.
+    env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
     env.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # no spin-waiting if something else shares the cores
     env.setdefault("MUJOCO_GL", "egl")
     log_path = work / f"{agent}-s{seed}.log"
