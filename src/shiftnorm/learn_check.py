@@ -29,6 +29,7 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from shiftnorm.conf import CONF_DIR, compose_config
+from shiftnorm.tracking import newest_run
 
 EVAL_METRIC = "eval/episode_reward"
 EXPERIMENT = "learn-check"  # the MLflow experiment of the check's runs, in <work>/mlflow.db
@@ -117,20 +118,11 @@ def read_newest_run(work: Path, run_name: str) -> tuple[str, str, list[tuple[int
     """(run id, status, evaluation curve) of the newest MLflow run of this name in the check's store."""
     import mlflow
 
-    client = mlflow.MlflowClient(f"sqlite:///{work.resolve()}/mlflow.db")
-    experiment = client.get_experiment_by_name(EXPERIMENT)
-    if experiment is None:
+    uri = f"sqlite:///{work.resolve()}/mlflow.db"
+    run = newest_run(uri, run_name, EXPERIMENT)
+    if run is None:
         return "", "NOT_STARTED", []
-    runs = client.search_runs(
-        [experiment.experiment_id],
-        filter_string=f"tags.mlflow.runName = '{run_name}'",
-        order_by=["attributes.start_time DESC"],
-        max_results=1,
-    )
-    if not runs:
-        return "", "NOT_STARTED", []
-    run = runs[0]
-    history = client.get_metric_history(run.info.run_id, EVAL_METRIC)
+    history = mlflow.MlflowClient(uri).get_metric_history(run.info.run_id, EVAL_METRIC)
     curve = sorted((int(m.step), float(m.value)) for m in history)
     return run.info.run_id, run.info.status, curve
 

@@ -82,6 +82,27 @@ def ensure_experiment(uri: str, name: str, artifact_location: str | None) -> str
         return client.get_experiment_by_name(name).experiment_id  # another run created it first
 
 
+def newest_run(uri: str, run_name: str, experiment: str | None = None) -> Any:
+    """The newest MLflow run named ``run_name`` in ``experiment`` (None: in any), or None."""
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(uri)
+    if experiment is None:
+        ids = [e.experiment_id for e in client.search_experiments()]
+    else:
+        found = client.get_experiment_by_name(experiment)
+        ids = [found.experiment_id] if found is not None else []
+    if not ids:
+        return None
+    runs = client.search_runs(
+        ids,
+        filter_string=f"tags.mlflow.runName = '{run_name}'",
+        order_by=["attributes.start_time DESC"],
+        max_results=1,
+    )
+    return runs[0] if runs else None
+
+
 def make_logger(cfg: DictConfig, launch_dir: Path, run_id: str | None = None) -> MLFlowLogger:
     """A logger on a new run, or on the existing ``run_id`` when resuming."""
     uri = resolve_tracking_uri(cfg.mlflow.tracking_uri, launch_dir)

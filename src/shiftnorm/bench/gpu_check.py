@@ -15,7 +15,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-EVAL_METRIC = "eval/episode_reward"
+from shiftnorm.learn_check import EVAL_METRIC
+
 FPS_METRIC = "perf/fps"  # collection frames/s, averaged over each logging interval
 
 
@@ -23,16 +24,13 @@ def run_progress(store: Path, run_name: str, target_frames: int) -> dict[str, An
     """Frames reached, frames/s and the evaluation curve of the newest run named ``run_name``."""
     import mlflow
 
-    client = mlflow.MlflowClient(f"sqlite:///{store.resolve()}")
-    runs = client.search_runs(
-        [e.experiment_id for e in client.search_experiments()],
-        filter_string=f"tags.mlflow.runName = '{run_name}'",
-        order_by=["attributes.start_time DESC"],
-        max_results=1,
-    )
-    if not runs:
+    from shiftnorm.tracking import newest_run
+
+    uri = f"sqlite:///{store.resolve()}"
+    run = newest_run(uri, run_name)
+    if run is None:
         return {"run_name": run_name, "status": "NOT_STARTED", "completed": False}
-    run = runs[0]
+    client = mlflow.MlflowClient(uri)
     histories = {key: client.get_metric_history(run.info.run_id, key) for key in run.data.metrics}
     frames = max((int(m.step) for history in histories.values() for m in history), default=0)
     end_ms = run.info.end_time or int(time.time() * 1000)  # a run killed hard has no end time
