@@ -22,7 +22,7 @@ train: install
 test: install
 	$(BIN)/ruff check src tests
 	$(BIN)/ruff format --check src tests
-	$(BIN)/python -m pytest tests
+	$(BIN)/python -m pytest tests --durations=25  # the slowest tests, for keeping CI under its 45 minutes
 
 lint: install
 	$(BIN)/ruff check src tests
@@ -35,7 +35,7 @@ format: install
 bench: install
 	$(BIN)/shiftnorm-bench $(ARGS)
 
-# The reproduction pipeline (dvc.yaml). `make repro` runs the profile in params.yaml (smoke: ~20 min on
+# The reproduction pipeline (dvc.yaml). `make repro` runs the profile in params.yaml (smoke: ~10 min on
 # 2 CPU cores); `make params PROFILE=paper` recomposes params.yaml from conf/ for another profile.
 PROFILE ?= smoke
 params: install

@@ -12,7 +12,7 @@ profile:
     env:
       image_size: 64
     task:
-      num_train_frames: 3000
+      num_train_frames: 2000
     agent:
       replay:
         capacity: 10000

@@ -122,3 +122,28 @@ def test_a_failing_mode_is_reported_and_the_others_still_run(monkeypatch):
 def test_unknown_mode_token_fails_before_measuring():
     with pytest.raises(ValueError, match="unknown mode token 'fp16'"):
         cli.run(cli.parse_args(["--modes=fp32,fp16"]))
+
+
+def test_updates_interleave_every_agent_and_mode_and_give_each_agent_s_ratio_to_the_first(monkeypatch):
+    """One update per (agent, mode) per round, all pairs round-robin, so the ShiftNorm / DrQ-v2 ratio
+    compares figures taken at the same moments of a shared machine."""
+    order = []
+    fit = update.ModeRun.fit
+
+    def recording_fit(self, batches):
+        order.append((self.agent_name, self.mode))
+        return fit(self, batches)
+
+    monkeypatch.setattr(update.ModeRun, "fit", recording_fit)
+    rec = record_steps("cartpole_swingup", 30)
+    result = update.bench_updates(rec, ["drqv2", "ddpg"], ["fp32", "bf16"], "cartpole_swingup", 4, 2)
+    pairs = [("drqv2", "fp32"), ("drqv2", "bf16"), ("ddpg", "fp32"), ("ddpg", "bf16")]
+    assert order == pairs * 3  # the warm-ups, then two rounds
+    assert result["first_agent"] == "drqv2"
+    rows = {(r["agent"], r["mode"]): r for r in result["rows"]}
+    for mode in ("fp32", "bf16"):
+        ddpg, drqv2 = rows[("ddpg", mode)], rows[("drqv2", mode)]
+        assert ddpg["ratio_to_first_agent"] == pytest.approx(
+            ddpg["seconds_per_update"] / drqv2["seconds_per_update"]
+        )
+        assert drqv2["ratio_to_first_agent"] == pytest.approx(1.0)

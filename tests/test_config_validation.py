@@ -190,9 +190,26 @@ def test_every_preset_and_profile_validates():
     from shiftnorm.pipeline import compose_params, training_config
 
     for preset in sorted(p.stem for p in (CONF_DIR / "preset").glob("*.yaml")):
-        validate(compose_config([f"preset={preset}"]))
+        validate(compose_config([f"preset={preset}"]), on_this_machine=False)
     for name in sorted(p.stem for p in (CONF_DIR / "profile").glob("*.yaml")):
         profile = compose_params([f"profile={name}"])["profile"]
         for agent in profile["agents"]:
             for task in profile["tasks"]:
-                validate(training_config(profile, agent, task, profile["seeds"][0]))
+                validate(training_config(profile, agent, task, profile["seeds"][0]), on_this_machine=False)
+
+
+def test_only_the_machine_check_is_left_out_for_a_config_meant_for_another_machine():
+    """The paper grid (a 1M-step replay, ~20 GiB) is checked for typos on boxes smaller than its target.
+
+    CI once failed on a machine with 19.5 GiB free because the profile check read this machine's memory.
+    """
+    from shiftnorm.config import ConfigError, validate
+
+    huge = compose_config(TINY + ["agent.replay.capacity=100000000", "task.num_train_frames=200000000"])
+    with pytest.raises(ConfigError, match="agent.replay.capacity=100000000"):
+        validate(huge)
+    validate(huge, on_this_machine=False)  # nothing else is wrong with it
+    typo = compose_config(TINY + ["agent.replay.capacity=100000000", "agent.replay.batch_size=-1"])
+    with pytest.raises(ConfigError, match="agent.replay.batch_size=-1") as caught:
+        validate(typo, on_this_machine=False)
+    assert not any("capacity" in line for line in caught.value.errors)

@@ -36,6 +36,7 @@ MODES = {
     "bf16": ("bf16-mixed", False, False),
     "channels_last": ("32-true", True, False),
     "bf16+channels_last": ("bf16-mixed", True, False),
+    "compile": ("32-true", False, True),  # fp32 compiled: once ShiftNorm's update failed only here
     "bf16+channels_last+compile": ("bf16-mixed", True, True),  # the fast CPU mode
 }
 LOSSES = {

@@ -62,7 +62,8 @@ def test_each_run_reports_what_its_mlflow_run_logged(dry_run) -> None:
         info = client.get_run(run["run_id"]).info
         wall = (info.end_time - info.start_time) / 1000
         assert run["wall_s"] == pytest.approx(wall, abs=0.1)
-        assert run["frames_per_s"] == pytest.approx(400 / wall, rel=1e-3)
+        # rounded to 2 decimals: rel 1e-3 failed on a slow CPU (fewer than 5 frames/s)
+        assert run["frames_per_s"] == pytest.approx(400 / wall, abs=0.0051)
         assert run["collect_frames_per_s_mean"] > 0
 
 

@@ -94,3 +94,19 @@ def test_mean_shift_clamps_mu_to_the_padded_area_on_both_sides():
 def test_sigma_init_must_be_positive(sigma_init):
     with pytest.raises(ValueError, match=f"sigma_init must be > 0 pixels, got {sigma_init}"):
         LearnableShift(sigma_init=sigma_init)
+
+
+def test_views_equal_the_shift_of_repeated_images_bit_for_bit():
+    """views(x, K) pads each image once: the same shifts, values and gradients as forward(x.repeat(K))."""
+    aug = LearnableShift(pad=4, mu_init=0.3, sigma_init=1.7)
+    x = torch.rand(5, 9, 20, 20, generator=torch.Generator().manual_seed(0)) * 255
+    results = []
+    for shift in (lambda: aug(x.repeat(3, 1, 1, 1)), lambda: aug.views(x, 3)):
+        aug.zero_grad()
+        torch.manual_seed(7)
+        out = shift()
+        (out * torch.linspace(-1, 1, out.numel()).view_as(out)).sum().backward()
+        results.append((out.detach(), aug.mu.grad.clone(), aug.rho.grad.clone()))
+    (out_a, mu_a, rho_a), (out_b, mu_b, rho_b) = results
+    assert out_b.shape == (15, 9, 20, 20)
+    assert torch.equal(out_a, out_b) and torch.equal(mu_a, mu_b) and torch.equal(rho_a, rho_b)

@@ -86,6 +86,19 @@ def _record_shifts(mp: pytest.MonkeyPatch) -> list[ShiftDraw]:
     return seen
 
 
+def _record_actor_features(mp: pytest.MonkeyPatch) -> list[torch.Tensor]:
+    """The detached features the actor's step is given (the update's own, not recomputed)."""
+    seen: list[torch.Tensor] = []
+    original = ShiftNorm.update_actor
+
+    def recording(self, h, stddev):
+        seen.append(h.detach().clone())
+        return original(self, h, stddev)
+
+    mp.setattr(ShiftNorm, "update_actor", recording)
+    return seen
+
+
 def _record_regressions(mp: pytest.MonkeyPatch) -> list[torch.Tensor]:
     """The TD target of every F.mse_loss call: what the critic really regresses on."""
     seen: list[torch.Tensor] = []
@@ -267,6 +280,7 @@ class Update:
     noise: list[torch.Tensor]  # next-action noise, then actor noise
     targets: list[torch.Tensor]
     logged: dict[str, float]
+    actor_h: torch.Tensor  # the features the actor's step was given
 
     @property
     def eq8(self) -> bool:
@@ -302,8 +316,10 @@ def update(request, one_thread) -> Update:
     before = copy.deepcopy(agent)
     with pytest.MonkeyPatch.context() as mp:
         shifts, noise, targets = _record_shifts(mp), record_randn_like(mp), _record_regressions(mp)
+        actor_h = _record_actor_features(mp)
         fit_on(agent, [b])
-    return Update(request.param, cfg, before, agent, b, shifts, noise, targets, agent._last_logged)
+    logged = agent._last_logged
+    return Update(request.param, cfg, before, agent, b, shifts, noise, targets, logged, actor_h[0])
 
 
 @dataclass
@@ -437,12 +453,18 @@ def test_update_encoder_gradient_leaves_out_eq9(update):
 
 def test_update_actor_loss_value_gradient_and_dpg_sign(update):
     """-mean(min(Q1, Q2)) of the stepped critic at the pre-step actor's clipped-noise action, on the
-    detached mixed features; the step ascends E[min(Q1, Q2)]."""
+    detached mixed features; the step ascends E[min(Q1, Q2)].
+
+    The objective is taken at the features the update handed the actor, which must be the hand
+    computation's to float rounding. Not at the hand features themselves: on an AVX2-only CPU they
+    differed by <= 5e-6 and this batch's actor gradient then moved by 2% (a kink of the objective),
+    while at the update's own features it agreed bit for bit."""
     hand = _hand(update)
     stddev = _stddev(update.batch.env_steps)
     _assert_noise_spans_the_clip(update.noise[1], stddev)
+    torch.testing.assert_close(update.actor_h, hand.h.detach(), rtol=1e-4, atol=1e-5)
     actor0 = update.before.actor
-    objective = _actor_objective(actor0, update.after.critic, hand.h.detach(), update.noise[1], stddev)
+    objective = _actor_objective(actor0, update.after.critic, update.actor_h, update.noise[1], stddev)
     assert update.logged["train/actor_loss"] == pytest.approx(objective.item(), rel=1e-5)
     want = torch.autograd.grad(objective, list(actor0.parameters()))
     for p, w in zip(update.after.actor.parameters(), want, strict=True):
@@ -458,7 +480,7 @@ def test_eq9_reference_is_the_running_average_of_unshifted_stats(name, monkeypat
     shifts = _record_shifts(monkeypatch)
     first, second = _batch(seed=0), _batch(seed=1, darker=True)
     agent.shift_objective_eq10(first, 0.5)
-    _, losses, _ = agent.shift_objective_eq10(second, 0.5)
+    _, losses, _, _ = agent.shift_objective_eq10(second, 0.5)
     rate = cfg.batchstats_ref_rate
     obs1, obs2 = first.obs.float(), second.obs.float()
     stats1, stats2 = _unshifted_stats(agent, obs1), _unshifted_stats(agent, obs2)

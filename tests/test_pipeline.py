@@ -51,7 +51,7 @@ def test_every_cell_of_every_profile_composes_and_validates(name):
     for agent in profile["agents"]:
         for task in profile["tasks"]:
             cfg = training_config(profile, agent, task, profile["seeds"][0])
-            validate(cfg)  # raises ConfigError, with every bad key, on a profile typo
+            validate(cfg, on_this_machine=False)  # raises ConfigError, with every bad key, on a profile typo
             assert cfg.run_dir == f"results/{name}/{agent}-{task}-s{profile['seeds'][0]}/run"
             assert cfg.checkpoint.dir.startswith(f"checkpoints/pipeline/{name}/")
             if name == "paper":  # the paper profile changes nothing in conf/

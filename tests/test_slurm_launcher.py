@@ -49,9 +49,9 @@ def _render_sbatch(launcher_cfg, monkeypatch: pytest.MonkeyPatch, tmp_path: Path
 
 def test_slurm_launcher_renders_a_one_gpu_job_per_run(tmp_path, monkeypatch):
     cfg = _compose(tmp_path, ["task=walker_walk", "seed=3"])
-    validate(
-        OmegaConf.masked_copy(cfg, [k for k in cfg if k != "hydra"])
-    )  # the launcher is not the job's config
+    validate(  # the launcher is not the job's config; the job runs on the cluster, not here
+        OmegaConf.masked_copy(cfg, [k for k in cfg if k != "hydra"]), on_this_machine=False
+    )
     launcher = cfg.hydra.launcher
     assert launcher._target_.endswith("SlurmLauncher")
     text = _render_sbatch(launcher, monkeypatch, tmp_path)

@@ -1,9 +1,14 @@
 """The speed-ups of ShiftNorm's update change nothing they should not (issue: "results must not change").
 
-Eq. 9's channel statistics moved from torch's mean + var to ``channel_mean_var`` (two plain sums and a
-closed-form backward). The arithmetic order changed, so the figures are compared with stated tolerances:
-the statistics and their gradients against float64, and one whole update (its losses, and every
-gradient that reaches a parameter) against the same update with the previous statistics.
+- Eq. 9's channel statistics are two plain sums with a closed-form backward (``channel_mean_var``).
+- BatchNorm and Eq. 9 share one reduction (``batch_norm_with_stats``): BatchNorm's own kernel in eager
+  fp32 NCHW, the plain sums elsewhere.
+- ReLU and the pixel normalization's subtraction run in place.
+- Eq. 9's gradient stream joins the main one at conv 1's output (fp32), so conv 1's input gradient and
+  the shift's backward run once.
+The arithmetic order changed, so the figures are compared with stated tolerances: each function
+against float64, and one whole update (its losses, every gradient that reaches a parameter, the
+BatchNorm buffers) against the same update computed as before, by a forward written here.
 """
 
 from __future__ import annotations
@@ -13,44 +18,50 @@ import copy
 import hydra
 import pytest
 import torch
+import torch.nn.functional as F
 from torch.optim.optimizer import register_optimizer_step_pre_hook
 
-import shiftnorm.nets.encoder as encoder_module
-from shiftnorm.nets.encoder import channel_mean_var
+import shiftnorm.agents.shiftnorm as shiftnorm_module
+from shiftnorm.agents.execution import apply_execution
+from shiftnorm.agents.shiftnorm import ShiftNorm
+from shiftnorm.nets.batchnorm_stats import batch_norm_with_stats, channel_mean_var
+from shiftnorm.nets.encoder import BatchNormConvEncoder
 
 from .agent_harness import fit_on, random_batch
 from .conftest import compose_config
 
 DIMS = (0, 2, 3)
+LAYOUTS = [(torch.float32, False), (torch.float32, True), (torch.bfloat16, True)]
 
 
-def _reference(h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """The statistics as the update computed them before: torch's mean and (one-pass) unbiased var."""
-    h32 = h.float()
-    return h32.mean(dim=DIMS), h32.var(dim=DIMS, unbiased=True)
-
-
-@pytest.mark.parametrize(
-    ("dtype", "channels_last"), [(torch.float32, False), (torch.float32, True), (torch.bfloat16, True)]
-)
-def test_channel_mean_var_and_its_gradient_match_float64(dtype: torch.dtype, channels_last: bool) -> None:
-    g = torch.Generator().manual_seed(0)
-    # post-ReLU activations as Eq. 9 sees them: half zeros, a channel-dependent mean and spread
+def _post_relu(dtype: torch.dtype, channels_last: bool, seed: int = 0) -> torch.Tensor:
+    """Post-ReLU activations as Eq. 9 sees them: half zeros, a channel-dependent mean and spread."""
+    g = torch.Generator().manual_seed(seed)
     scale = torch.linspace(0.1, 2.0, 8).view(1, 8, 1, 1)
     h = torch.relu(torch.randn(64, 8, 13, 13, generator=g) * scale + 0.2).to(dtype)
     if channels_last:
         h = h.contiguous(memory_format=torch.channels_last)
-    h.requires_grad_(True)
+    return h.requires_grad_(True)
+
+
+def _stats64(h64: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    n = h64.numel() // h64.shape[1]
+    mean = h64.sum(dim=DIMS) / n
+    return mean, ((h64 - mean.view(1, -1, 1, 1)) ** 2).sum(dim=DIMS) / (n - 1)
+
+
+@pytest.mark.parametrize(("dtype", "channels_last"), LAYOUTS)
+def test_channel_mean_var_and_its_gradient_match_float64(dtype: torch.dtype, channels_last: bool) -> None:
+    h = _post_relu(dtype, channels_last)
     mean, var = channel_mean_var(h)
     assert mean.dtype == var.dtype == torch.float32  # fp32 statistics for bf16 activations too
 
     h64 = h.detach().double().requires_grad_(True)
-    n = h64.numel() // 8
-    ref_mean = h64.sum(dim=DIMS) / n
-    ref_var = ((h64 - ref_mean.view(1, -1, 1, 1)) ** 2).sum(dim=DIMS) / (n - 1)
+    ref_mean, ref_var = _stats64(h64)
     torch.testing.assert_close(mean.double(), ref_mean, rtol=2e-6, atol=1e-7)
     torch.testing.assert_close(var.double(), ref_var, rtol=2e-6, atol=1e-7)
 
+    g = torch.Generator().manual_seed(1)
     w_mean, w_var = torch.randn(8, generator=g), torch.randn(8, generator=g)
     (mean * w_mean).sum().add((var * w_var).sum()).backward()
     ((ref_mean * w_mean.double()).sum() + (ref_var * w_var.double()).sum()).backward()
@@ -61,10 +72,88 @@ def test_channel_mean_var_and_its_gradient_match_float64(dtype: torch.dtype, cha
     torch.testing.assert_close(h.grad.double(), h64.grad, rtol=rtol, atol=atol)
 
 
-def _one_update(agent, batch, stats_fn, mp: pytest.MonkeyPatch) -> tuple[dict, dict]:
-    """Fit ``agent`` on one batch; returns its logged losses and the gradient of every parameter as each
-    optimizer saw it when it stepped."""
-    mp.setattr(encoder_module, "channel_mean_var", stats_fn)
+def _batch_norm64(h64, w64, b64, eps: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Train-mode BatchNorm written out: (h - mean) / sqrt(biased var + eps) * w + b, and the stats."""
+    mean, var = _stats64(h64)
+    n = h64.numel() // h64.shape[1]
+    per_channel = (1, -1, 1, 1)
+    biased = var * (n - 1) / n
+    out = (h64 - mean.view(per_channel)) / torch.sqrt(biased.view(per_channel) + eps)
+    return out * w64.view(per_channel) + b64.view(per_channel), mean, var
+
+
+@pytest.mark.parametrize(("dtype", "channels_last"), LAYOUTS)
+def test_batch_norm_with_stats_matches_float64(dtype: torch.dtype, channels_last: bool) -> None:
+    """Output, statistics, every gradient and the running buffers against BatchNorm and Eq. 9's
+    statistics written out in float64."""
+    h = _post_relu(dtype, channels_last)
+    norm = torch.nn.BatchNorm2d(8)
+    with torch.no_grad():
+        norm.weight.copy_(torch.linspace(0.5, 1.5, 8))
+        norm.bias.copy_(torch.linspace(-0.3, 0.4, 8))
+        norm.running_mean.fill_(0.2)
+        norm.running_var.fill_(0.7)
+    out, mean, var = batch_norm_with_stats(h, norm)
+
+    h64, w64, b64 = (t.detach().double().requires_grad_(True) for t in (h, norm.weight, norm.bias))
+    ref_out, ref_mean, ref_var = _batch_norm64(h64, w64, b64, norm.eps)
+
+    assert out.dtype == dtype and mean.dtype == var.dtype == torch.float32
+    assert out.is_contiguous(memory_format=torch.channels_last) == channels_last
+    torch.testing.assert_close(mean.double(), ref_mean, rtol=2e-6, atol=1e-7)
+    torch.testing.assert_close(var.double(), ref_var, rtol=2e-6, atol=1e-7)
+    out_tol = dict(rtol=1e-5, atol=1e-5) if dtype == torch.float32 else dict(rtol=8e-3, atol=8e-3)
+    torch.testing.assert_close(out.double(), ref_out, **out_tol)
+    # the running buffers moved by momentum 0.1 towards the batch mean and *unbiased* variance, once
+    torch.testing.assert_close(norm.running_mean.double(), 0.9 * 0.2 + 0.1 * ref_mean, rtol=1e-6, atol=1e-7)
+    torch.testing.assert_close(norm.running_var.double(), 0.9 * 0.7 + 0.1 * ref_var, rtol=1e-6, atol=1e-7)
+    assert norm.num_batches_tracked.item() == 1
+
+    g = torch.Generator().manual_seed(2)
+    g_out = torch.randn(h.shape, generator=g)
+    w_mean, w_var = torch.randn(8, generator=g), torch.randn(8, generator=g)
+    ((out.float() * g_out).sum() + (mean * w_mean).sum() + (var * w_var).sum()).backward()
+    (
+        (ref_out * g_out.double()).sum()
+        + (ref_mean * w_mean.double()).sum()
+        + (ref_var * w_var.double()).sum()
+    ).backward()
+    grad_tol = dict(rtol=1e-4, atol=1e-6) if dtype == torch.float32 else dict(rtol=2e-2, atol=2e-2)
+    torch.testing.assert_close(h.grad.double(), h64.grad, **grad_tol)
+    torch.testing.assert_close(norm.weight.grad.double(), w64.grad, **grad_tol)
+    torch.testing.assert_close(norm.bias.grad.double(), b64.grad, **grad_tol)
+
+
+def test_batch_norm_with_stats_can_leave_the_running_buffers_alone() -> None:
+    norm = torch.nn.BatchNorm2d(8)
+    before = {k: v.clone() for k, v in norm.state_dict().items()}
+    batch_norm_with_stats(_post_relu(torch.float32, False), norm, track_running=False)
+    for key, value in norm.state_dict().items():
+        torch.testing.assert_close(value, before[key], rtol=0, atol=0, msg=key)
+
+
+def _previous_forward(self, obs, with_stats=False, track_running=True):
+    """BatchNormConvEncoder.forward as it was before the speed-ups: torch's mean and (one-pass) var
+    of each BatchNorm input in fp32, then the BatchNorm module itself."""
+    h = obs.contiguous(memory_format=torch.channels_last) if self.channels_last else obs
+    h = h / 255.0 - 0.5
+    stats = []
+    for conv, norm in zip(self.convs, self.norms, strict=True):
+        h = torch.relu(conv(h))
+        if with_stats:
+            h32 = h.float()
+            stats.append((h32.mean(dim=DIMS), h32.var(dim=DIMS, unbiased=True)))
+        if track_running or not norm.training:
+            h = norm(h)
+        else:
+            h = F.batch_norm(h, None, None, norm.weight, norm.bias, True, 0.0, norm.eps)
+    h = h.contiguous().flatten(1)
+    return (h, stats) if with_stats else h
+
+
+def _one_update(agent, batch) -> tuple[dict, dict, dict]:
+    """Fit ``agent`` on one batch; returns its logged losses, the gradient of every parameter as each
+    optimizer saw it when it stepped, and the buffers after the update."""
     names = {id(p): name for name, p in agent.named_parameters()}
     grads: dict[str, torch.Tensor] = {}
 
@@ -75,30 +164,40 @@ def _one_update(agent, batch, stats_fn, mp: pytest.MonkeyPatch) -> tuple[dict, d
                     grads[names[id(p)]] = p.grad.detach().clone()
 
     logged: dict[str, float] = {}
-    mp.setattr(
-        agent, "record", lambda metrics, frames: logged.update({k: float(v) for k, v in metrics.items()})
-    )
+    agent.record = lambda metrics, frames: logged.update({k: float(v) for k, v in metrics.items()})
     handle = register_optimizer_step_pre_hook(record)
     try:
         torch.manual_seed(123)  # the same shifts and action noise in both updates
         fit_on(agent, [batch])
     finally:
         handle.remove()
-    return logged, grads
+    return logged, grads, {name: b.clone() for name, b in agent.named_buffers()}
 
 
-@pytest.mark.parametrize("agent_name", ["shiftnorm", "shiftnorm_xstats"])
-def test_an_update_with_the_new_statistics_equals_the_previous_one(
-    agent_name: str, monkeypatch: pytest.MonkeyPatch
+@pytest.mark.parametrize(
+    ("agent_name", "channels_last"), [("shiftnorm", False), ("shiftnorm_xstats", False), ("shiftnorm", True)]
+)
+def test_an_update_equals_the_one_before_the_speedups(
+    agent_name: str, channels_last: bool, monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    """fp32 NCHW takes BatchNorm's own statistics, channels-last the plain sums: both against the
+    forward of before (torch's mean and var beside the BatchNorm module)."""
     cfg = compose_config([f"agent={agent_name}", "agent.model.hidden_dim=32", "agent.model.feature_dim=16"])
     torch.manual_seed(0)
     agent = hydra.utils.instantiate(cfg.agent.model, obs_shape=(9, 24, 24), action_shape=(2,))
+    apply_execution(agent, channels_last=channels_last)
     batch = random_batch((9, 24, 24), 2, batch_size=16, seed=3)
     with monkeypatch.context() as mp:
-        before_losses, before_grads = _one_update(copy.deepcopy(agent), batch, _reference, mp)
-    with monkeypatch.context() as mp:
-        after_losses, after_grads = _one_update(copy.deepcopy(agent), batch, channel_mean_var, mp)
+        mp.setattr(BatchNormConvEncoder, "forward", _previous_forward)
+        mp.setattr(ShiftNorm, "merges_eq9_at_first_conv", lambda self: False)  # two separate passes
+        before_losses, before_grads, before_buffers = _one_update(copy.deepcopy(agent), batch)
+    merged = []
+    merge = shiftnorm_module.backward_merged_at_first_conv
+    monkeypatch.setattr(
+        shiftnorm_module, "backward_merged_at_first_conv", lambda *a: merged.append(1) or merge(*a)
+    )
+    after_losses, after_grads, after_buffers = _one_update(copy.deepcopy(agent), batch)
+    assert merged == [1]  # the fp32 update took the merged backward
 
     assert before_losses["train/loss_batchstats_eq9"] > 0  # Eq. 9 is on and not trivially zero
     assert before_losses.keys() == after_losses.keys()
@@ -107,5 +206,29 @@ def test_an_update_with_the_new_statistics_equals_the_previous_one(
     # every parameter with a gradient, mu and rho (which Eq. 9 reaches) among them
     assert before_grads.keys() == after_grads.keys() and {"aug.mu", "aug.rho"} <= before_grads.keys()
     for name, grad in before_grads.items():
-        scale = grad.abs().max().item()
+        # a bias right before a BatchNorm has zero gradient in exact arithmetic (~1e-8 of rounding):
+        # it is compared at its layer's weight-gradient scale
+        weight = before_grads.get(name.removesuffix("bias") + "weight", grad)
+        scale = max(grad.abs().max().item(), weight.abs().max().item())
         torch.testing.assert_close(after_grads[name], grad, rtol=1e-4, atol=1e-5 * scale, msg=name)
+    assert before_buffers.keys() == after_buffers.keys()
+    # channels-last: the forward of before normalized with CPU BatchNorm's channels-last statistics,
+    # themselves ~3e-5 off in the variance at these sizes (the plain sums are ~1e-7 off)
+    buffer_tol = dict(rtol=1e-4, atol=1e-5) if channels_last else dict(rtol=1e-5, atol=1e-6)
+    for name, buffer in before_buffers.items():  # running statistics, counts, Eq. 9's reference
+        torch.testing.assert_close(after_buffers[name], buffer, **buffer_tol, msg=name)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.bfloat16])
+def test_eager_channels_last_features_are_bitwise_those_of_before(dtype: torch.dtype) -> None:
+    """The learning check's mode (eager, channels-last, bf16) keeps BatchNorm's own numerics: a
+    rounding-level change there turned its ShiftNorm seed 1 from 191.6 into 75.1 (run P)."""
+    torch.manual_seed(0)
+    encoder = BatchNormConvEncoder((9, 24, 24))
+    apply_execution(encoder, channels_last=True)
+    before = copy.deepcopy(encoder)
+    obs = torch.rand(16, 9, 24, 24, generator=torch.Generator().manual_seed(1)) * 255
+    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=dtype == torch.bfloat16):
+        features, _ = encoder(obs, with_stats=True)
+        features_before, _ = _previous_forward(before, obs, with_stats=True)
+    assert torch.equal(features, features_before)

@@ -1,4 +1,4 @@
-# The default profile: the whole pipeline (train grid + report) on a 2-core CPU in about 15 minutes.
+# The default profile: the whole pipeline (train grid + report) on a 2-core CPU in about 10 minutes (CI measures it).
 # Tiny budgets and batches: it checks that everything runs end to end; its scores mean nothing.
 name: smoke
 agents: [drqv2, shiftnorm]
@@ -9,7 +9,7 @@ train:
   env:
     image_size: 64  # not 84: halves the encoder's work
   task:
-    num_train_frames: 3000
+    num_train_frames: 2000  # CI runs this grid: 3000 took 17 min of its 45; 2000 still evaluates thrice
   agent:
     replay:
       capacity: 10000

@@ -303,7 +303,7 @@ def _check_task(task: dict[str, Any], errors: list[str]) -> None:
             errors.append(f"task.camera_id={camera}: {name} has cameras 0..{ncam - 1}")
 
 
-def _check_cross(cfg: dict[str, Any], errors: list[str]) -> None:
+def _check_cross(cfg: dict[str, Any], errors: list[str], on_this_machine: bool) -> None:
     """Constraints between keys (units, budget, first update, memory), once each key's type is right."""
     task, agent = cfg.get("task"), cfg.get("agent")
     if not isinstance(task, dict) or not isinstance(agent, dict):
@@ -314,14 +314,18 @@ def _check_cross(cfg: dict[str, Any], errors: list[str]) -> None:
     if _is_int(repeat) and repeat > 0:
         _check_units(cfg, repeat, errors)
         _check_first_update(cfg, repeat, errors)
-        if isinstance(cfg.get("env"), dict):
+        if on_this_machine and isinstance(cfg.get("env"), dict):
             _check_replay_memory(cfg, repeat, errors)
     _check_budget(cfg, errors)
     _check_task(task, errors)
 
 
-def validate(cfg: DictConfig) -> None:
-    """Raise ConfigError listing every invalid value; returns silently when the config is good."""
+def validate(cfg: DictConfig, on_this_machine: bool = True) -> None:
+    """Raise ConfigError listing every invalid value; returns silently when the config is good.
+
+    on_this_machine=False leaves out the one check that reads this machine (the replay's frames fit
+    in its free memory), for a config meant to run elsewhere: the paper grid checked on a small box.
+    """
     errors: list[str] = []
     try:
         container = OmegaConf.to_container(cfg, resolve=True)
@@ -333,6 +337,6 @@ def validate(cfg: DictConfig) -> None:
     check_mapping(container, TrainConfig, "", errors)
     agent = container.get("agent")
     _check_model(agent.get("model") if isinstance(agent, dict) else None, errors)
-    _check_cross(container, errors)
+    _check_cross(container, errors, on_this_machine)
     if errors:
         raise ConfigError(errors)

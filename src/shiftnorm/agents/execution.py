@@ -60,6 +60,8 @@ def apply_execution(
         for module in compile_targets(agent):
             # static shapes: the few batch sizes (1 to act, B and K*B to update) each get a graph
             module.compile(mode=compile_mode, dynamic=False)
+            if isinstance(module, ENCODERS):
+                module.compiled = True
     agent.cuda_graph_steps = compile and compile_mode == "reduce-overhead"
     return agent
 

@@ -34,11 +34,12 @@ import torch.nn.functional as F
 from torch import nn
 
 from shiftnorm.agents.drqv2 import DrQV2
+from shiftnorm.agents.merged_backward import backward_merged_at_first_conv
 from shiftnorm.agents.online import evaluation_mode, soft_update
 from shiftnorm.aug.learnable_shift import LearnableShift
 from shiftnorm.data.batch import Batch
 from shiftnorm.nets.actor_critic import BatchNormTrunk, mlp
-from shiftnorm.nets.encoder import BatchNormConvEncoder
+from shiftnorm.nets.encoder import BatchNormConvEncoder, FirstConv
 
 LayerStats = list[tuple[torch.Tensor, torch.Tensor]]  # per conv layer: channel means, variances
 AUG_OPTIMIZERS = ("sgd", "adam")
@@ -228,9 +229,23 @@ class ShiftNorm(DrQV2):
         Returns the features of every view (K, B, repr_dim) and, with ``with_stats``, the shifted
         batch's layer statistics for Eq. 9.
         """
-        views = self.aug(obs.repeat(self.num_views, 1, 1, 1))  # (K*B, C, H, W), one shift per image
-        h, stats = self.encoder(views, with_stats=True) if with_stats else (self.encoder(views), None)
-        return h.view(self.num_views, obs.shape[0], -1), stats
+        h, stats, _ = self.encode_views_cut(obs, with_stats, cut_at_first_conv=False)
+        return h, stats
+
+    def encode_views_cut(
+        self, obs: torch.Tensor, with_stats: bool, cut_at_first_conv: bool
+    ) -> tuple[torch.Tensor, LayerStats | None, FirstConv | None]:
+        """``encode_views``, and with ``cut_at_first_conv`` (statistics included) the forward's cut at
+        conv 1 for ``backward_merged_at_first_conv``."""
+        views = self.aug.views(obs, self.num_views)  # (K*B, C, H, W), one shift per image
+        first = None
+        if cut_at_first_conv:
+            h, stats, first = self.encoder(views, with_stats=True, cut_at_first_conv=True)
+        elif with_stats:
+            h, stats = self.encoder(views, with_stats=True)
+        else:
+            h, stats = self.encoder(views), None
+        return h.view(self.num_views, obs.shape[0], -1), stats, first
 
     def batchstats_eq9(self, obs: torch.Tensor, shifted: LayerStats) -> torch.Tensor:
         """Eq. 9 of the shifted views' statistics against E(.|X), after X's running estimate takes in
@@ -250,8 +265,8 @@ class ShiftNorm(DrQV2):
         batch = self.next_batch(dataloader_iter)
         stddev = self.stddev_schedule(batch.env_steps)
         self.set_target_bn_modes()
-        h, losses, critic_info = self.shift_objective_eq10(batch, stddev)
-        grad_mu, grad_sigma = self.descend_eq10(losses)
+        h, losses, critic_info, first_conv = self.shift_objective_eq10(batch, stddev)
+        grad_mu, grad_sigma = self.descend_eq10(losses, first_conv)
         if self.use_similarity_eq8:  # line 29
             momentum_update(self.momentum_encoder, self.encoder, self.momentum_tau)
             momentum_update(self.momentum_trunk, self.critic.trunk, self.momentum_tau)
@@ -270,11 +285,14 @@ class ShiftNorm(DrQV2):
 
     def shift_objective_eq10(
         self, batch: Batch, stddev: float
-    ) -> tuple[torch.Tensor, dict[str, torch.Tensor | None], dict]:
+    ) -> tuple[torch.Tensor, dict[str, torch.Tensor | None], dict, FirstConv | None]:
         """Lines 17-23: Eq. 7 on the mixed shifted views x'_t, x'_{t+n}, Eq. 8 against the momentum
-        networks on x_t, Eq. 9 from the same forward's statistics; returns every view's features."""
+        networks on x_t, Eq. 9 from the same forward's statistics; returns every view's features,
+        the losses, the critic's logs and the forward's cut at conv 1 (None when not merging)."""
         obs, next_obs = batch.obs.float(), batch.next_obs.float()
-        h, stats = self.encode_views(obs, with_stats=self.use_batchstats_eq9)
+        h, stats, first_conv = self.encode_views_cut(
+            obs, self.use_batchstats_eq9, cut_at_first_conv=self.merges_eq9_at_first_conv()
+        )
         with torch.no_grad():
             if self.update_bn_mode == "train":
                 next_h, _ = self.encode_views(next_obs)
@@ -292,9 +310,22 @@ class ShiftNorm(DrQV2):
         loss_eq9 = self.batchstats_eq9(obs, stats) if self.use_batchstats_eq9 else None
         loss_eq10 = total_objective_eq10(loss_eq7, loss_eq9, loss_eq8, self.alpha, self.lam)
         losses = {"eq7": loss_eq7, "eq8": loss_eq8, "eq9": loss_eq9, "eq10": loss_eq10}
-        return h, losses, critic_info
+        return h, losses, critic_info, first_conv
 
-    def descend_eq10(self, losses: dict[str, torch.Tensor | None]) -> tuple[torch.Tensor, torch.Tensor]:
+    def merges_eq9_at_first_conv(self) -> bool:
+        """Whether the update takes ``backward_merged_at_first_conv``: where Eq. 9 reaches mu, sigma
+        alone, in fp32 (it runs conv 1's input gradient by hand, in the weights' dtype) and eager (a
+        compiled encoder is one autograd node: its conv 1 output is no input of its statistics)."""
+        return (
+            self.use_batchstats_eq9
+            and not self.batchstats_grad_to_encoder
+            and not torch.is_autocast_enabled(self.device.type)
+            and not self.encoder.compiled
+        )
+
+    def descend_eq10(
+        self, losses: dict[str, torch.Tensor | None], first_conv: FirstConv | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """Lines 24-27: mu, sigma, the encoder and the critic (+ projector) step on Eq. 10's gradient,
         except that R_omega (Eq. 9) reaches only mu, sigma unless ``batchstats_grad_to_encoder``.
         Returns the norms of the gradients that reached mu and sigma."""
@@ -302,7 +333,12 @@ class ShiftNorm(DrQV2):
         encoder_opt.zero_grad(set_to_none=True)
         critic_opt.zero_grad(set_to_none=True)
         aug_opt.zero_grad(set_to_none=True)
-        if losses["eq9"] is not None and not self.batchstats_grad_to_encoder:
+        if first_conv is not None:
+            without_eq9 = total_objective_eq10(losses["eq7"], None, losses["eq8"], self.alpha, self.lam)
+            backward_merged_at_first_conv(
+                self.alpha * losses["eq9"], without_eq9, first_conv, self.encoder, self.manual_backward
+            )
+        elif losses["eq9"] is not None and not self.batchstats_grad_to_encoder:
             aug_params = list(self.aug.parameters())
             grads_eq9 = torch.autograd.grad(
                 self.alpha * losses["eq9"], aug_params, retain_graph=True, allow_unused=True

@@ -14,7 +14,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from shiftnorm.aug.random_shift import shift_by_pixels
+from shiftnorm.aug.random_shift import shift_by_pixels, shift_padded
 
 # Default sigma_0: the standard deviation of DrQ-v2's uniform integer shift on {-4..4},
 # sqrt((9^2 - 1) / 12) = 2.582 px, so ShiftNorm starts as spread out as DrQ-v2's augmentation.
@@ -46,6 +46,14 @@ class LearnableShift(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """x' = TRANSFORM(x, G(mu, sigma)) for a float batch (B, C, H, W)."""
         return shift_by_pixels(x, self.sample_shifts(x.shape[0], x.device), self.pad)
+
+    def views(self, x: torch.Tensor, k: int) -> torch.Tensor:
+        """K shifted views of each image, (K*B, C, H, W) ordered as ``x.repeat(k, 1, 1, 1)``: the same
+        values and shifts as ``forward(x.repeat(k, 1, 1, 1))``, each image padded once, not K times."""
+        if x.shape[-2] != x.shape[-1]:
+            raise ValueError(f"square images expected, got {x.shape[-2]}x{x.shape[-1]}")
+        padded = F.pad(x, (self.pad,) * 4, mode="replicate").repeat(k, 1, 1, 1)
+        return shift_padded(padded, self.sample_shifts(padded.shape[0], x.device), self.pad)
 
     def mean_shift(self, x: torch.Tensor) -> torch.Tensor:
         """TRANSFORM with sigma = 0: every image shifted by mu (Algorithm 2, line 9)."""

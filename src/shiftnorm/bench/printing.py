@@ -61,17 +61,26 @@ def print_replay(rep: dict[str, Any]) -> None:
 
 
 def print_updates(up: dict[str, Any]) -> None:
+    first = up.get("first_agent", "")
     print(
-        f"\nseconds per update at batch {up['batch_size']} (median of {up['updates']}; ratio to fp32 eager)"
+        f"\nseconds per update at batch {up['batch_size']} (median of {up['updates']}, every agent and mode"
+        f" interleaved; ratios to fp32 eager and to {first} in the same mode)"
     )
     print_table(
-        ["agent", "mode", "s/update", "x fp32", "warm-up s"],
+        ["agent", "mode", "s/update", "x fp32", f"x {first}", "warm-up s"],
         [
-            [r["agent"], r["mode"], r["seconds_per_update"], r["ratio"], r["warmup_s"]]
+            [
+                r["agent"],
+                r["mode"],
+                r["seconds_per_update"],
+                r["ratio"],
+                r.get("ratio_to_first_agent"),
+                r["warmup_s"],
+            ]
             for r in up["rows"]
             if r["status"] == "ok"
         ],
-        ["", "", ".4f", ".2f", ".1f"],
+        ["", "", ".4f", ".2f", ".2f", ".1f"],
         [([r["agent"], r["mode"]], r["status"]) for r in up["rows"] if r["status"] != "ok"],
     )
 

@@ -1,7 +1,7 @@
 """Update cost: median seconds per update per (agent, mode), on fixed batches of real transitions.
 
-The modes of one agent run round-robin, one update each per round, so a change in machine load hits
-all of them alike; a mode that fails is reported with its error and the others go on.
+Every (agent, mode) pair runs round-robin, one update each per round, so a change in machine load
+hits all of them alike; a mode that fails is reported with its error and the others go on.
 """
 
 from __future__ import annotations
@@ -124,25 +124,43 @@ def _row(run: ModeRun) -> dict[str, Any]:
 def bench_updates(
     rec: RecordedSteps, agents: list[str], modes: list[str], task: str, batch_size: int, updates: int
 ) -> dict[str, Any]:
-    """Median seconds per update per (agent, mode), modes interleaved round-robin after a warm-up."""
+    """Median seconds per update per (agent, mode), after a warm-up of each.
+
+    Every (agent, mode) pair takes one update per round, all pairs round-robin, so a change in this
+    shared machine's speed hits every figure alike: ``ratio`` (to the agent's fp32) and
+    ``ratio_to_first_agent`` (to the first agent's figure in the same mode, e.g. ShiftNorm / DrQ-v2)
+    compare figures taken at the same moments.
+    """
     batches = sample_batches(rec, batch_size, updates + 1)  # the first is the warm-up's
-    rows: list[dict[str, Any]] = []
+    runs = [
+        _warmed_up(agent_name, mode, task, batch_size, batches[0], rec.action_shape)
+        for agent_name in agents
+        for mode in modes
+    ]
+    for i in range(updates):
+        for run in runs:
+            if run.status != "ok":
+                continue
+            try:
+                run.times += run.fit(batches[1 + i : 2 + i])
+            except Exception as exc:
+                run.status, run.agent = short_error(exc), None
+    for run in runs:
+        run.agent = None
+    rows = [_row(run) for run in runs]
     for agent_name in agents:
-        runs = [
-            _warmed_up(agent_name, mode, task, batch_size, batches[0], rec.action_shape) for mode in modes
-        ]
-        for i in range(updates):
-            for run in runs:
-                if run.status != "ok":
-                    continue
-                try:
-                    run.times += run.fit(batches[1 + i : 2 + i])
-                except Exception as exc:
-                    run.status, run.agent = short_error(exc), None
-        agent_rows = [_row(run) for run in runs]
+        agent_rows = [r for r in rows if r["agent"] == agent_name]
         base = next((r for r in agent_rows if r["mode"] == "fp32"), None)
         with_ratios(agent_rows, "seconds_per_update", base["seconds_per_update"] if base else None)
-        rows += agent_rows
-        for run in runs:
-            run.agent = None  # free memory before the next agent
-    return {"batch_size": batch_size, "updates": updates, "baseline": "fp32", "rows": rows}
+    for mode in modes:
+        mode_rows = [r for r in rows if r["mode"] == mode]
+        first = next((r for r in mode_rows if r["agent"] == agents[0]), None)
+        baseline = first["seconds_per_update"] if first else None
+        with_ratios(mode_rows, "seconds_per_update", baseline, ratio_key="ratio_to_first_agent")
+    return {
+        "batch_size": batch_size,
+        "updates": updates,
+        "baseline": "fp32",
+        "first_agent": agents[0],
+        "rows": rows,
+    }

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import NamedTuple
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
+from shiftnorm.nets.batchnorm_stats import batch_norm_with_stats, channel_mean_var, native_stats_are_exact
 from shiftnorm.nets.init import drqv2_init
 
 
@@ -18,6 +19,12 @@ def to_encoder_layout(x: torch.Tensor, channels_last: bool) -> torch.Tensor:
     the values and the flattened feature order are the same in either format.
     """
     return x.contiguous(memory_format=torch.channels_last) if channels_last else x
+
+
+def normalize_pixels(x: torch.Tensor) -> torch.Tensor:
+    """[0, 255] -> [-0.5, 0.5] as DrQ-v2: x / 255 - 0.5, the subtraction in place on the quotient
+    (the same values as ``x / 255.0 - 0.5``, one image-sized buffer less)."""
+    return (x / 255.0).sub_(0.5)
 
 
 class _NCHWWithChannelsLastGrad(torch.autograd.Function):
@@ -39,40 +46,11 @@ def flatten_features(h: torch.Tensor, channels_last: bool) -> torch.Tensor:
     return (_NCHWWithChannelsLastGrad.apply(h) if channels_last else h).flatten(1)
 
 
-class _ChannelMeanVar(torch.autograd.Function):
-    """Per-channel mean and unbiased variance of a (N, C, H, W) batch, in fp32 whatever its dtype.
+class FirstConv(NamedTuple):
+    """A forward cut at conv 1: its input (with the graph behind it) and its output."""
 
-    Two passes (the mean, then the sum of squared deviations), each a plain sum: torch.var's
-    one-pass (Welford) reduction took 2.5x (NCHW) to 4x (channels-last) longer at these sizes, and
-    its autograd graph keeps more intermediates. Backward is the closed form d mean/dh = 1/n,
-    d var/dh = 2 (h - mean) / (n - 1), in one fused multiply-add.
-    """
-
-    @staticmethod
-    def forward(ctx: Any, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        n = h.numel() // h.shape[1]
-        mean = h.sum(dim=(0, 2, 3), dtype=torch.float32) / n
-        centred = h - mean.view(1, -1, 1, 1)  # fp32 for bf16 h too (type promotion)
-        var = centred.square_().sum(dim=(0, 2, 3)) / (n - 1)
-        ctx.save_for_backward(h, mean)
-        return mean, var
-
-    @staticmethod
-    def backward(ctx: Any, grad_mean: torch.Tensor, grad_var: torch.Tensor) -> torch.Tensor:
-        h, mean = ctx.saved_tensors
-        n = h.numel() // h.shape[1]
-        per_channel = (1, -1, 1, 1)
-        grad = torch.addcmul(
-            (grad_mean / n).view(per_channel),
-            h - mean.view(per_channel),
-            (grad_var * (2.0 / (n - 1))).view(per_channel),
-        )
-        return grad.to(h.dtype)
-
-
-def channel_mean_var(h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Eq. 9's statistics of one layer: fp32 channel means and unbiased variances over (N, H, W)."""
-    return _ChannelMeanVar.apply(h)
+    input: torch.Tensor
+    output: torch.Tensor
 
 
 def conv_output_size(image_size: int, num_layers: int = 4) -> int:
@@ -84,25 +62,28 @@ class ConvEncoder(nn.Module):
     def __init__(self, obs_shape: tuple[int, int, int], num_filters: int = 32) -> None:
         super().__init__()
         self.channels_last = False  # set by shiftnorm.agents.execution with the weights' format
+        self.compiled = False  # set by shiftnorm.agents.execution when it compiles this module
         channels, height, width = obs_shape
         if height != width:
             raise ValueError(f"square observations expected, got {height}x{width}")
+        # ReLU in place on each conv's fresh output (a conv's backward does not need its output): the
+        # same values, one activation-sized buffer less to write per layer
         self.convnet = nn.Sequential(
             nn.Conv2d(channels, num_filters, 3, stride=2),
-            nn.ReLU(),
+            nn.ReLU(inplace=True),
             nn.Conv2d(num_filters, num_filters, 3, stride=1),
-            nn.ReLU(),
+            nn.ReLU(inplace=True),
             nn.Conv2d(num_filters, num_filters, 3, stride=1),
-            nn.ReLU(),
+            nn.ReLU(inplace=True),
             nn.Conv2d(num_filters, num_filters, 3, stride=1),
-            nn.ReLU(),
+            nn.ReLU(inplace=True),
         )
         self.repr_dim = num_filters * conv_output_size(height) ** 2  # 32 * 35 * 35 at 84x84
         self.apply(drqv2_init)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """obs: float pixels in [0, 255], (B, C, H, W) -> flat features (B, repr_dim)."""
-        h = self.convnet(to_encoder_layout(obs, self.channels_last) / 255.0 - 0.5)
+        h = self.convnet(normalize_pixels(to_encoder_layout(obs, self.channels_last)))
         return flatten_features(h, self.channels_last)
 
 
@@ -118,6 +99,7 @@ class BatchNormConvEncoder(nn.Module):
     def __init__(self, obs_shape: tuple[int, int, int], num_filters: int = 32, num_layers: int = 4) -> None:
         super().__init__()
         self.channels_last = False  # set by shiftnorm.agents.execution with the weights' format
+        self.compiled = False  # set by shiftnorm.agents.execution when it compiles this module
         channels, height, width = obs_shape
         if height != width:
             raise ValueError(f"square observations expected, got {height}x{width}")
@@ -131,16 +113,60 @@ class BatchNormConvEncoder(nn.Module):
         self.repr_dim = num_filters * conv_output_size(height, num_layers) ** 2
         self.apply(drqv2_init)
 
-    def forward(self, obs: torch.Tensor, with_stats: bool = False, track_running: bool = True):
-        h = to_encoder_layout(obs, self.channels_last) / 255.0 - 0.5
+    def forward(
+        self,
+        obs: torch.Tensor,
+        with_stats: bool = False,
+        track_running: bool = True,
+        cut_at_first_conv: bool = False,
+    ):
+        """``cut_at_first_conv``: conv 1 reads its input detached, and the forward returns
+        ``(h, stats, FirstConv)`` (that input and conv 1's output), so the caller runs conv 1's input
+        gradient itself (``first_conv_input_grad``), once for gradients that reach conv 1's output in
+        separate passes."""
+        x = normalize_pixels(to_encoder_layout(obs, self.channels_last))
+        h, first = x.detach() if cut_at_first_conv else x, None
         stats = []
         for conv, norm in zip(self.convs, self.norms, strict=True):
-            h = torch.relu(conv(h))
-            if with_stats:  # in fp32 under bf16 autocast: Eq. 9 takes small differences of them
+            out = conv(h)
+            if cut_at_first_conv and first is None:
+                first = FirstConv(x, out)
+                h = torch.relu(out)  # not in place: conv 1's output is a backward target
+            else:
+                h = torch.relu_(out)  # in place, as in ConvEncoder
+            # one reduction for BatchNorm and Eq. 9 in eager fp32 NCHW and under compile; eager
+            # channels-last / bf16 keeps its two (the learning check's numerics: docs/learning-check.md)
+            shared = (with_stats and native_stats_are_exact(h)) or torch.compiler.is_compiling()
+            if norm.training and shared:
+                h, mean, var = batch_norm_with_stats(h, norm, track_running)
+                stats.append((mean, var))
+                continue
+            if with_stats:  # running-statistics BatchNorm: Eq. 9's batch statistics on their own
                 stats.append(channel_mean_var(h))
             if track_running or not norm.training:
                 h = norm(h)
             else:  # batch statistics, running buffers untouched
                 h = F.batch_norm(h, None, None, norm.weight, norm.bias, True, 0.0, norm.eps)
         h = flatten_features(h, self.channels_last)
+        if cut_at_first_conv:
+            return h, stats, first
         return (h, stats) if with_stats else h
+
+    def first_conv_input_grad(self, first: FirstConv, grad_output: torch.Tensor) -> torch.Tensor:
+        """d(<grad_output, conv 1's output>)/d(conv 1's input), for a forward cut at conv 1."""
+        conv = self.convs[0]
+        # the real input, not torch.nn.grad.conv2d_input's expanded placeholder, which the CPU kernel
+        # first copies out into a full-size contiguous tensor (~0.2 s at 512 x 9 x 84 x 84)
+        return torch.ops.aten.convolution_backward(
+            grad_output,
+            first.input.detach(),
+            conv.weight.detach(),
+            None,
+            conv.stride,
+            conv.padding,
+            conv.dilation,
+            False,
+            [0, 0],
+            conv.groups,
+            [True, False, False],
+        )[0]
