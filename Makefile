@@ -19,10 +19,15 @@ train: install
 	$(BIN)/shiftnorm-train preset=quick $(ARGS)
 	@echo "Runs are in ./mlflow.db; browse them with: $(BIN)/mlflow ui --backend-store-uri sqlite:///$(CURDIR)/mlflow.db"
 
+# pytest-xdist: TEST_WORKERS processes, each test file in one of them (its module fixtures built once),
+# one OpenMP thread each unless OMP_NUM_THREADS is set (tiny networks gain nothing from a second
+# thread; two workers of two threads oversubscribe 2 cores). --durations: the slowest tests, for
+# keeping CI under its 45 minutes.
+TEST_WORKERS ?= 2
 test: install
 	$(BIN)/ruff check src tests
 	$(BIN)/ruff format --check src tests
-	$(BIN)/python -m pytest tests --durations=25  # the slowest tests, for keeping CI under its 45 minutes
+	OMP_NUM_THREADS=$${OMP_NUM_THREADS:-1} $(BIN)/python -m pytest tests -n $(TEST_WORKERS) --dist loadfile --durations=25
 
 lint: install
 	$(BIN)/ruff check src tests

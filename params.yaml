@@ -10,7 +10,9 @@ profile:
   - 2
   train:
     env:
-      image_size: 64
+      image_size: 48
+      render:
+        shadows: false
     task:
       num_train_frames: 2000
     agent:

@@ -11,6 +11,10 @@ from omegaconf import DictConfig
 from shiftnorm.conf import compose_config  # the tests' modules import it from here
 
 # Tiny sizes, real components: 84x84 pixels kept, small networks, batches and budgets.
+# Cheap pixels: shadows, reflections and multisampling off cut a frame from 33 to 8 ms on Mesa's
+# llvmpipe (rendering was most of a tiny run); the paper's full-effect pixels are tested in
+# test_envs.py and by CI's pipeline and Docker smokes.
+CHEAP_PIXELS = ["env.render.shadows=false", "env.render.reflections=false", "env.render.multisampling=false"]
 TINY = [
     "agent.replay.batch_size=8",
     "agent.replay.capacity=5000",
@@ -23,6 +27,7 @@ TINY = [
     "num_eval_episodes=1",
     "log_every_frames=100",
     "checkpoint.every_frames=0",  # only on a stop (the default 100k frames would never trigger)
+    *CHEAP_PIXELS,
 ]
 
 

@@ -142,15 +142,16 @@ def test_cli_prints_one_line_per_error_without_traceback(tmp_path):
 def test_resume_may_change_execution_modes_but_not_rendering():
     from shiftnorm.train import _flat, resume_mismatches
 
-    saved = _flat(compose_config(TINY))
+    full = [*TINY, "env.render.shadows=true", "env.render.reflections=true", "env.render.multisampling=true"]
+    saved = _flat(compose_config(full))
     fast_modes = ["perf.channels_last=true", "perf.compile=true", "perf.replay_frames=device"]
-    fast = compose_config([*TINY, *fast_modes])
+    fast = compose_config([*full, *fast_modes])
     assert resume_mismatches(fast, saved) == []
-    cheap = compose_config([*TINY, "env.render.shadows=false"])
+    cheap = compose_config([*full, "env.render.shadows=false"])
     assert resume_mismatches(cheap, saved) == ["env.render.shadows: checkpoint True, now False"]
     # a checkpoint written before env.render existed ran with every effect on
     older = {k: v for k, v in saved.items() if not k.startswith(("env.render", "perf"))}
-    assert resume_mismatches(compose_config(TINY), older) == []
+    assert resume_mismatches(compose_config(full), older) == []
     assert resume_mismatches(cheap, older) == ["env.render.shadows: checkpoint True, now False"]
 
 

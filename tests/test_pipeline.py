@@ -92,6 +92,7 @@ TINY_TRAIN = {
     "num_eval_episodes": 1,
     "log_every_frames": 100,
     "checkpoint": {"every_frames": 0},  # only on a stop (the default 100k would never trigger)
+    "env": {"render": {"shadows": False, "reflections": False, "multisampling": False}},  # CHEAP_PIXELS
 }
 
 

@@ -13,6 +13,8 @@ from pathlib import Path
 import mlflow
 import pytest
 
+from tests.conftest import CHEAP_PIXELS
+
 RUN = "drqv2-cartpole_swingup-s1"
 TINY_CLI = [
     "agent.replay.batch_size=8",
@@ -27,6 +29,7 @@ TINY_CLI = [
     "log_every_frames=100",
     "checkpoint.every_frames=1000",
     "checkpoint.keep_last=2",
+    *CHEAP_PIXELS,
 ]
 
 

@@ -7,9 +7,11 @@ seeds: [1, 2]
 # Applied on top of every run's composed training config (same keys as conf/config.yaml).
 train:
   env:
-    image_size: 64  # not 84: halves the encoder's work
+    image_size: 48  # not 84: a third of the encoder's work (the learning check's size)
+    render:
+      shadows: false  # most of a frame's cost on Mesa's llvmpipe (other pixels than the paper's)
   task:
-    num_train_frames: 2000  # CI runs this grid: 3000 took 17 min of its 45; 2000 still evaluates thrice
+    num_train_frames: 2000  # CI runs this grid; 2000 still evaluates thrice
   agent:
     replay:
       capacity: 10000
