@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-from shiftnorm.envs.dmc import DMCPixels
+from shiftnorm.envs.dmc import DMCPixels, RenderEffects
 from shiftnorm.evaluate import main as eval_main
 from shiftnorm.evaluation import run_episodes
 from shiftnorm.video import VideoSchedule, decode_frames, encode_mp4
@@ -147,7 +147,9 @@ def test_shiftnorm_eval_by_training_run_id_uses_the_final_weights(video_runs, mo
     monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
     eval_main([f"run_id={outcome.run_id}", "episodes=1", "video=false"])
     out = capsys.readouterr().out
-    env = DMCPixels("cartpole_swingup", seed=cfg.seed + EVAL_SEED_OFFSET)
+    env = DMCPixels(
+        "cartpole_swingup", seed=cfg.seed + EVAL_SEED_OFFSET, render=RenderEffects(**cfg.env.render)
+    )
     agent = outcome.agent.to("cpu").eval()
     with torch.no_grad():
         expected = run_episodes(env, agent.act, 1, 1000 // 2).returns[0]

@@ -6,7 +6,10 @@ logged losses (Eq. 7 critic loss, Eq. 10 total for ShiftNorm, the actor loss) an
 its optimizer steps.
 
 Tolerances. channels_last in fp32 only changes the order of the conv kernels' sums: losses within
-rel 1e-5, each gradient tensor within 1e-4 in relative L2 norm. bf16 autocast keeps 8 mantissa
+rel 1e-5, each gradient tensor within 1e-4 in relative L2 norm; the actor loss within rel 5e-5, as it
+comes after the critic's Adam step, which scales each gradient entry by its own size, so rounding in
+the tiniest entries moves weights by up to a full step (ShiftNorm's: 1.3e-5 at one thread, 2 threads
+within 1e-5). bf16 autocast keeps 8 mantissa
 bits: losses within rel 2e-2 (measured: <= 5e-3); gradients are sums with heavy cancellation (a
 bias gradient sums B*H*W terms of both signs), so per tensor they are compared by direction, cosine
 >= 0.9 (measured: >= 0.94), and all gradients together within 0.15 relative L2 (measured: 0.06 to
@@ -126,7 +129,8 @@ def test_fast_mode_matches_fp32_losses_and_gradients(agent_name, mode, reference
     assert conv_out.is_contiguous(memory_format=torch.channels_last) == channels_last
 
     for key in LOSSES[agent_name]:
-        assert logged[key] == pytest.approx(ref_logged[key], rel=2e-2 if bf16 else 1e-5), key
+        rel = 2e-2 if bf16 else 5e-5 if key == "train/actor_loss" else 1e-5
+        assert logged[key] == pytest.approx(ref_logged[key], rel=rel), key
 
     assert set(grads) == set(ref_grads) and len(grads) > 10
     if agent_name == "shiftnorm":
