@@ -1,4 +1,4 @@
-# The default profile: the whole pipeline (train grid + report) on a 2-core CPU in about 10 minutes (CI measures it).
+# The default profile: the whole pipeline (train grid + report) on a 2-core CPU in about 7 minutes (CI measures it).
 # Tiny budgets and batches: it checks that everything runs end to end; its scores mean nothing.
 name: smoke
 agents: [drqv2, shiftnorm]
