@@ -9,8 +9,9 @@ Tolerances. channels_last in fp32 only changes the order of the conv kernels' su
 rel 1e-5, each gradient tensor within 1e-4 in relative L2 norm; the actor loss within rel 5e-5, as it
 comes after the critic's Adam step, which scales each gradient entry by its own size, so rounding in
 the tiniest entries moves weights by up to a full step (ShiftNorm's: 1.3e-5 at one thread, 2 threads
-within 1e-5). bf16 autocast keeps 8 mantissa
-bits: losses within rel 2e-2 (measured: <= 5e-3); gradients are sums with heavy cancellation (a
+within 1e-5).
+
+bf16 autocast keeps 8 mantissa bits: losses within rel 2e-2 (measured: <= 5e-3); gradients are sums with heavy cancellation (a
 bias gradient sums B*H*W terms of both signs), so per tensor they are compared by direction, cosine
 >= 0.9 (measured: >= 0.94), and all gradients together within 0.15 relative L2 (measured: 0.06 to
 0.10). torch.compile (with bf16 and channels_last: the fast CPU mode) is held to the bf16 bounds.
