@@ -11,12 +11,12 @@ comes after the critic's Adam step, which scales each gradient entry by its own 
 the tiniest entries moves weights by up to a full step (ShiftNorm's: 1.3e-5 at one thread, 2 threads
 within 1e-5).
 
-bf16 autocast keeps 8 mantissa bits: losses within rel 2e-2 (measured: <= 5e-3); gradients are sums with heavy cancellation (a
-bias gradient sums B*H*W terms of both signs), so per tensor they are compared by direction, cosine
->= 0.9 (measured: >= 0.94), and all gradients together within 0.15 relative L2 (measured: 0.06 to
-0.10). torch.compile (with bf16 and channels_last: the fast CPU mode) is held to the bf16 bounds.
-Biases right before a BatchNorm get a gradient that is zero in exact arithmetic (BatchNorm removes
-a constant shift); those are only checked to stay negligible.
+bf16 autocast keeps 8 mantissa bits: losses within rel 2e-2 (measured: <= 5e-3); gradients are sums
+with heavy cancellation (a bias gradient sums B*H*W terms of both signs), so per tensor they are
+compared by direction, cosine >= 0.9 (measured: >= 0.94), and all gradients together within 0.15
+relative L2 (measured: 0.06 to 0.10). torch.compile (with bf16 and channels_last: the fast CPU mode)
+is held to the bf16 bounds. Biases right before a BatchNorm get a gradient that is zero in exact
+arithmetic (BatchNorm removes a constant shift); those are only checked to stay negligible.
 """
 
 from __future__ import annotations
