@@ -14,27 +14,21 @@ stages:
       - src/shiftnorm/__init__.py
       - src/shiftnorm/agents
       - src/shiftnorm/aug
-      - src/shiftnorm/checkpoint.py
-      - src/shiftnorm/conf.py
-      - src/shiftnorm/config.py
+      - src/shiftnorm/config
       - src/shiftnorm/data/__init__.py
       - src/shiftnorm/data/batch.py
+      - src/shiftnorm/data/eval_episodes.py
       - src/shiftnorm/data/eval_worker.py
       - src/shiftnorm/data/stream.py
       - src/shiftnorm/envs
-      - src/shiftnorm/evaluation.py
-      - src/shiftnorm/grid.py
-      - src/shiftnorm/memory.py
       - src/shiftnorm/nets
       - src/shiftnorm/paper.py
-      - src/shiftnorm/pipeline.py
-      - src/shiftnorm/progress.py
+      - src/shiftnorm/pipeline/__init__.py
+      - src/shiftnorm/pipeline/cli.py
+      - src/shiftnorm/pipeline/grid.py
       - src/shiftnorm/replay
-      - src/shiftnorm/schema.py
-      - src/shiftnorm/stopping.py
-      - src/shiftnorm/tracking.py
+      - src/shiftnorm/runtime
       - src/shiftnorm/train.py
-      - src/shiftnorm/video.py
       - conf/config.yaml
       - conf/agent
       - conf/task
@@ -56,11 +50,13 @@ stages:
     cmd: shiftnorm-report --params params.yaml --runs results --out report
     deps:  # what `shiftnorm-report` imports (tests/test_dvc_deps.py), and the runs it reads
       - src/shiftnorm/__init__.py
-      - src/shiftnorm/grid.py
-      - src/shiftnorm/memory.py
       - src/shiftnorm/paper.py
+      - src/shiftnorm/pipeline/__init__.py
+      - src/shiftnorm/pipeline/grid.py
       - src/shiftnorm/report
-      - src/shiftnorm/video.py
+      - src/shiftnorm/runtime/__init__.py
+      - src/shiftnorm/runtime/memory.py
+      - src/shiftnorm/runtime/videos.py
       - results/${profile.name}
     params:
       - profile

@@ -1,6 +1,6 @@
 # Composed by `shiftnorm-train`; `shiftnorm-train --cfg job` prints the result.
 # Run-level keys (seed, evaluation, logging, checkpoints, trainer, perf, MLflow) have their types,
-# defaults and allowed values in one place, src/shiftnorm/schema.py (`TrainConfig`), which Hydra reads
+# defaults and allowed values in one place, src/shiftnorm/config/keys.py (`TrainConfig`), which Hydra reads
 # as the `schema` config below. agent/ and task/ hold every algorithm and task value.
 # Budgets and counters carry their unit: *_frames are env frames, *_steps are env (agent) steps,
 # and one env step = task.action_repeat frames.

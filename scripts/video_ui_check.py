@@ -1,7 +1,7 @@
 """Does the installed MLflow UI play our evaluation videos? A headless-browser check (`make video-ui-check`).
 
-It logs a real evaluation-style video (cartpole_swingup, one episode, encoded by shiftnorm.video) to a
-fresh MLflow store, or uses ``--tracking-uri``/``--run-id`` of an existing run, starts ``mlflow ui``
+It logs a real evaluation-style video (cartpole_swingup, one episode, encoded by shiftnorm.runtime.videos)
+to a fresh MLflow store, or uses ``--tracking-uri``/``--run-id`` of an existing run, starts ``mlflow ui``
 on it, opens the run's ``videos/step_<frame>.mp4`` artifact in headless Chromium, and asserts that
 the page shows a <video> (not an <audio>) element that decodes (width, height and duration known)
 and plays (its clock advances). It prints the figures and saves a screenshot.
@@ -30,10 +30,10 @@ def log_sample_video(uri: str, work: Path) -> tuple[str, str, str]:
     """A real episode's frames as videos/step_0.mp4 of a new run: (experiment id, run id, artifact)."""
     from mlflow.tracking import MlflowClient
 
+    from shiftnorm.data.eval_episodes import run_episodes
     from shiftnorm.envs.dmc import DMCPixels
-    from shiftnorm.evaluation import run_episodes
-    from shiftnorm.tracking import ensure_experiment
-    from shiftnorm.video import VIDEO_DIR, encode_mp4, video_name
+    from shiftnorm.runtime.tracking import ensure_experiment
+    from shiftnorm.runtime.videos import VIDEO_DIR, encode_mp4, video_name
 
     env = DMCPixels("cartpole_swingup", seed=1, action_repeat=2)
     rng = np.random.default_rng(0)

@@ -8,7 +8,7 @@ import mlflow
 import pytest
 from omegaconf import DictConfig
 
-from shiftnorm.conf import compose_config  # the tests' modules import it from here
+from shiftnorm.config.compose import compose_config  # the tests' modules import it from here
 
 # Tiny sizes, real components: 84x84 pixels kept, small networks, batches and budgets.
 # Cheap pixels: shadows, reflections and multisampling off cut a frame from 33 to 8 ms on Mesa's

@@ -186,9 +186,9 @@ def test_a_config_hydra_cannot_compose_exits_2_and_writes_nothing(override, list
 
 def test_every_preset_and_profile_validates():
     """The shipped shortcuts pass the checks above (e.g. no cadence beyond their budgets)."""
-    from shiftnorm.conf import CONF_DIR
-    from shiftnorm.config import validate
-    from shiftnorm.pipeline import compose_params, training_config
+    from shiftnorm.config.compose import CONF_DIR
+    from shiftnorm.config.validate import validate
+    from shiftnorm.pipeline.cli import compose_params, training_config
 
     for preset in sorted(p.stem for p in (CONF_DIR / "preset").glob("*.yaml")):
         validate(compose_config([f"preset={preset}"]), on_this_machine=False)
@@ -204,7 +204,7 @@ def test_only_the_machine_check_is_left_out_for_a_config_meant_for_another_machi
 
     CI once failed on a machine with 19.5 GiB free because the profile check read this machine's memory.
     """
-    from shiftnorm.config import ConfigError, validate
+    from shiftnorm.config.validate import ConfigError, validate
 
     huge = compose_config(TINY + ["agent.replay.capacity=100000000", "task.num_train_frames=200000000"])
     with pytest.raises(ConfigError, match="agent.replay.capacity=100000000"):

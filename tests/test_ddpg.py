@@ -10,7 +10,7 @@ from torch import nn
 
 from shiftnorm.agents.ddpg import DDPG
 from shiftnorm.agents.drqv2 import DrQV2
-from shiftnorm.tracking import flatten
+from shiftnorm.runtime.tracking import flatten
 from shiftnorm.train import CONF_DIR
 
 from .agent_harness import fit_on, random_batch

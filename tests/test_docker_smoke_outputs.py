@@ -116,7 +116,7 @@ def test_artifacts_on_the_volume(data_dir: Path, run: Run):
 
 def test_evaluation_video_is_encoded_in_the_image(data_dir: Path, run: Run):
     # The image's PyAV encoded the final evaluation's video; it decodes here to a whole episode.
-    from shiftnorm.video import decode_frames
+    from shiftnorm.runtime.videos import decode_frames
 
     host = data_dir / run.info.artifact_uri.removeprefix(f"file://{CONTAINER_DATA}/") / "videos"
     videos = sorted(host.glob("step_*.mp4"))

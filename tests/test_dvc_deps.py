@@ -80,7 +80,7 @@ def _rel(files: set[Path]) -> list[str]:
 
 
 def test_train_stage_depends_on_exactly_what_training_imports() -> None:
-    needed = import_closure(["shiftnorm.pipeline", *agent_modules()])
+    needed = import_closure(["shiftnorm.pipeline.cli", *agent_modules()])
     assert SRC / "shiftnorm/report/cli.py" not in needed  # training never imports the report
     assert _rel(stage_sources("train")) == _rel(needed)
 
@@ -98,5 +98,5 @@ def test_report_stage_depends_on_exactly_what_the_report_imports() -> None:
 
 def test_the_import_graph_sees_imports_inside_functions() -> None:
     # pipeline.train_cell imports shiftnorm.train inside the function: that must count
-    assert SRC / "shiftnorm/train.py" in import_closure(["shiftnorm.pipeline"])
-    assert SRC / "shiftnorm/bench/cli.py" not in import_closure(["shiftnorm.pipeline"])
+    assert SRC / "shiftnorm/train.py" in import_closure(["shiftnorm.pipeline.cli"])
+    assert SRC / "shiftnorm/bench/cli.py" not in import_closure(["shiftnorm.pipeline.cli"])

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 import torch
 
+from shiftnorm.data.eval_episodes import run_episodes
 from shiftnorm.envs.dmc import DMCPixels, RenderEffects
 from shiftnorm.evaluate import main as eval_main
-from shiftnorm.evaluation import run_episodes
-from shiftnorm.video import VideoSchedule, decode_frames, encode_mp4
+from shiftnorm.runtime.videos import VideoSchedule, decode_frames, encode_mp4
 
 from .conftest import FINISHED_TINY, tiny_run
 

@@ -7,8 +7,8 @@ import numpy as np
 import torch
 
 from shiftnorm.agents.drqv2 import DrQV2
-from shiftnorm.checkpoint import StreamLoader, checkpoints_in, read_status, resolve_resume
 from shiftnorm.replay.archive import ReplayArchive
+from shiftnorm.runtime.checkpoints import StreamLoader, checkpoints_in, read_status, resolve_resume
 from shiftnorm.train import build, train
 
 from .conftest import TINY, compose_config

@@ -71,12 +71,12 @@ def test_a_non_editable_install_in_a_fresh_venv_composes_and_validates_configs(w
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "MLFLOW_TRACKING_URI")}
 
     where = subprocess.check_output(
-        [python, "-c", "import shiftnorm.conf as c; print(c.__file__); print(c.CONF_DIR)"],
+        [python, "-c", "import shiftnorm.config.compose as c; print(c.__file__); print(c.CONF_DIR)"],
         cwd=elsewhere,
         env=env,
         text=True,
     ).split()
-    assert where == [str(site / "shiftnorm" / "conf.py"), str(site / "shiftnorm" / "_conf")]
+    assert where == [str(site / "shiftnorm" / "config" / "compose.py"), str(site / "shiftnorm" / "_conf")]
 
     job = subprocess.run(
         [venv / "bin" / "shiftnorm-train", "agent=shiftnorm", "task=walker_walk", "--cfg", "job"],

@@ -17,7 +17,7 @@ import torch
 from omegaconf import OmegaConf
 
 from shiftnorm.agents.random_policy import RandomAgent
-from shiftnorm.conf import CONF_DIR
+from shiftnorm.config.compose import CONF_DIR
 from shiftnorm.learn_check import (
     RunResult,
     best_constant_action_return,

@@ -1,4 +1,4 @@
-"""shiftnorm.memory: freed tensors stay in the heap (no page faults on reuse), unless the user opts out."""
+"""shiftnorm.runtime.memory: freed tensors stay in the heap (no page faults on reuse), unless one opts out."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import subprocess
 import sys
 
 # An update-like loop: two 64 MiB temporaries made and freed per round. Report each round's page
-# faults (32768 when both are fresh mappings) and what shiftnorm.memory did.
+# faults (32768 when both are fresh mappings) and what shiftnorm.runtime.memory did.
 FRESH_PAGES_PER_ROUND = 2 * 64 * 1024 * 1024 // 4096  # two 64 MiB temporaries in 4 KiB pages
 PROBE = """
 import json, resource

@@ -13,8 +13,8 @@ import mlflow
 import pytest
 import yaml
 
-from shiftnorm.config import validate
-from shiftnorm.pipeline import (
+from shiftnorm.config.validate import validate
+from shiftnorm.pipeline.cli import (
     PipelineError,
     compose_params,
     export_from_mlflow,

@@ -10,9 +10,9 @@ import numpy as np
 
 from shiftnorm.data.stream import OnlineStream
 from shiftnorm.envs.dmc import DMCPixels
-from shiftnorm.progress import FrameProgressBar, summary_line
 from shiftnorm.replay.sampler import NStepSampler
 from shiftnorm.replay.storage import FrameRingStorage
+from shiftnorm.runtime.progress import FrameProgressBar, summary_line
 
 
 def _zero_policy(obs, env_step, eval_mode):

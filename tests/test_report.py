@@ -476,7 +476,7 @@ def test_shift_figures_state_the_drift_the_optimizer_allows(tmp_path: Path) -> N
 def test_frame_strips_of_the_final_videos_and_mlflow_links(tmp_path: Path) -> None:
     """Per (agent, task) one strip from the first seed's newest video, with its MLflow run's link;
     the strip's frames are the video's first, middle and last frames, in order."""
-    from shiftnorm.video import encode_mp4
+    from shiftnorm.runtime.videos import encode_mp4
 
     params = write_params(tmp_path, ["drqv2", "shiftnorm"], ["cartpole_swingup"], [1, 2])
     runs = tmp_path / "runs"

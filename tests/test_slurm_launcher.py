@@ -13,8 +13,8 @@ from hydra_plugins.hydra_submitit_launcher.config import BaseQueueConf
 from hydra_plugins.hydra_submitit_launcher.submitit_launcher import SlurmLauncher
 from omegaconf import OmegaConf
 
-from shiftnorm.conf import compose_config
-from shiftnorm.config import validate
+from shiftnorm.config.compose import compose_config
+from shiftnorm.config.validate import validate
 
 
 def _compose(tmp_path: Path, overrides: list[str]):

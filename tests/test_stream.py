@@ -6,7 +6,7 @@ import pytest
 import torch
 from torch.utils.data import DataLoader
 
-from shiftnorm.config import min_seed_frames, steps_at_first_update
+from shiftnorm.config.validate import min_seed_frames, steps_at_first_update
 from shiftnorm.data.stream import OnlineStream
 from shiftnorm.envs.dmc import DMCPixels
 from shiftnorm.replay.sampler import NStepSampler
@@ -127,7 +127,7 @@ def test_training_step_pulls_its_own_batch_so_the_policy_does_not_lag(tiny_cfg):
 def test_seed_frames_the_validation_allows_are_exactly_those_whose_first_update_draws(
     action_repeat, update_every, nstep
 ):
-    """The config check (shiftnorm.config) against the real stream and sampler: at its minimum the
+    """The config check (shiftnorm.config.validate) against the real stream and sampler: at its minimum the
     first batch is drawn after the predicted number of steps; one env step fewer and it cannot be."""
     least = min_seed_frames(nstep, update_every, action_repeat)
     stream = _stream(

@@ -2,7 +2,7 @@
 
 import os
 
-from shiftnorm import memory
+from shiftnorm.runtime import memory
 
 # Idle OpenMP threads sleep instead of spinning, unless the user chose otherwise. Set here, before
 # anything imports torch (OpenMP reads it once, at start): every entry point (shiftnorm-train,
@@ -11,7 +11,7 @@ from shiftnorm import memory
 # machine's noise end to end (`shiftnorm-bench --wait-policy-check`, docs/benchmarks.md).
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-# Freed tensors stay in the heap for the next update instead of being unmapped (shiftnorm.memory).
+# Freed tensors stay in the heap for the next update instead of being unmapped (shiftnorm.runtime.memory).
 MALLOC = memory.keep_freed_memory()
 
 __version__ = "0.1.0"

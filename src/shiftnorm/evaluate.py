@@ -6,7 +6,7 @@
 
 The agent, its networks and its env settings come from the checkpoint's config; only ``task.*`` may
 be changed, to a task with the same action and observation shapes. Episodes are deterministic, with
-the acting rule of training's evaluations (``shiftnorm.evaluation.run_episodes``). By default the
+the acting rule of training's evaluations (``shiftnorm.data.eval_episodes.run_episodes``). By default the
 checkpoint's weights act on fresh episodes of the eval env seeded ``seed + EVAL_SEED_OFFSET`` (the
 training seed's eval env starts there too). ``last_eval=true`` instead takes the weights and the eval
 env's RandomState of the training run's last evaluation, both kept in every checkpoint: with as many
@@ -25,12 +25,12 @@ import numpy as np
 import torch
 from omegaconf import OmegaConf
 
-from shiftnorm.checkpoint import checkpoints_in, load_checkpoint_meta
-from shiftnorm.config import check_mapping
-from shiftnorm.evaluation import run_episodes
-from shiftnorm.schema import POSITIVE_INT, Allowed, defaults, setting
-from shiftnorm.tracking import check_tracking_server, ensure_experiment, resolve_tracking_uri
-from shiftnorm.video import VIDEO_DIR, encode_mp4, video_name
+from shiftnorm.config.keys import POSITIVE_INT, Allowed, defaults, setting
+from shiftnorm.config.validate import check_mapping
+from shiftnorm.data.eval_episodes import run_episodes
+from shiftnorm.runtime.checkpoints import checkpoints_in, load_checkpoint_meta
+from shiftnorm.runtime.tracking import check_tracking_server, ensure_experiment, resolve_tracking_uri
+from shiftnorm.runtime.videos import VIDEO_DIR, encode_mp4, video_name
 
 FINAL_ARTIFACT = "checkpoints/final.ckpt"  # what shiftnorm-train logs when a run finishes
 TASK_KEYS_ALLOWED = ("name", "camera_id")  # task.* a user may change; the rest define the training

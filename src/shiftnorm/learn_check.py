@@ -28,8 +28,8 @@ from typing import Any
 import numpy as np
 from omegaconf import OmegaConf
 
-from shiftnorm.conf import CONF_DIR, compose_config
-from shiftnorm.tracking import newest_run
+from shiftnorm.config.compose import CONF_DIR, compose_config
+from shiftnorm.runtime.tracking import newest_run
 
 EVAL_METRIC = "eval/episode_reward"
 EXPERIMENT = "learn-check"  # the MLflow experiment of the check's runs, in <work>/mlflow.db

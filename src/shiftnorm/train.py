@@ -3,8 +3,8 @@
 Exit codes: 0 finished; 2 bad input (a config Hydra cannot compose or that fails validation, resume
 checkpoint, tracking server), nothing written;
 1 the run failed (exception or a non-finite loss; the MLflow run is FAILED); 128 + signal number
-after SIGTERM/SIGINT or the preemption signal (shiftnorm.stopping: a checkpoint is written at the next
-episode end, the MLflow run is KILLED; a submitit job is then requeued by submitit's own handler).
+after SIGTERM/SIGINT or the preemption signal (shiftnorm.runtime.stop_signals: a checkpoint is written at
+the next episode end, the MLflow run is KILLED; a submitit job is then requeued by submitit's own handler).
 """
 
 from __future__ import annotations
@@ -27,7 +27,16 @@ from omegaconf import DictConfig, OmegaConf
 
 from shiftnorm.agents.execution import apply_execution
 from shiftnorm.agents.online import NonFiniteLossError, OnlineAgent
-from shiftnorm.checkpoint import (
+from shiftnorm.config.compose import CONF_DIR
+from shiftnorm.config.keys import register as register_schema
+from shiftnorm.config.validate import ConfigError, validate
+from shiftnorm.data.eval_worker import EvalWorker
+from shiftnorm.data.stream import OnlineStream
+from shiftnorm.envs.dmc import DMCPixels, RenderEffects
+from shiftnorm.replay.archive import ReplayArchive
+from shiftnorm.replay.sampler import NStepSampler
+from shiftnorm.replay.storage import FrameRingStorage
+from shiftnorm.runtime.checkpoints import (
     FrameCheckpointer,
     StreamLoader,
     clear_status,
@@ -35,19 +44,16 @@ from shiftnorm.checkpoint import (
     resolve_resume,
     write_status,
 )
-from shiftnorm.conf import CONF_DIR
-from shiftnorm.config import ConfigError, validate
-from shiftnorm.data.eval_worker import EvalWorker
-from shiftnorm.data.stream import OnlineStream
-from shiftnorm.envs.dmc import DMCPixels, RenderEffects
-from shiftnorm.progress import FrameProgressBar, quiet_library_output, summary_line
-from shiftnorm.replay.archive import ReplayArchive
-from shiftnorm.replay.sampler import NStepSampler
-from shiftnorm.replay.storage import FrameRingStorage
-from shiftnorm.schema import register as register_schema
-from shiftnorm.stopping import ReclaimSignals, StopOnSignal
-from shiftnorm.tracking import check_tracking_server, flatten, log_config, make_logger, resolve_tracking_uri
-from shiftnorm.video import VIDEO_DIR, EvalVideos, VideoSchedule, encode_mp4, video_name
+from shiftnorm.runtime.progress import FrameProgressBar, quiet_library_output, summary_line
+from shiftnorm.runtime.stop_signals import ReclaimSignals, StopOnSignal
+from shiftnorm.runtime.tracking import (
+    check_tracking_server,
+    flatten,
+    log_config,
+    make_logger,
+    resolve_tracking_uri,
+)
+from shiftnorm.runtime.videos import VIDEO_DIR, EvalVideos, VideoSchedule, encode_mp4, video_name
 
 EVAL_SEED_OFFSET = 100_000  # the eval env gets its own episodes: seed + offset
 # Keys a resumed run may change; every other value must equal the checkpoint's.

@@ -1,4 +1,32 @@
-"""``shiftnorm-bench``'s command line: the flags, the sections in order, the report and the JSON."""
+"""``shiftnorm-bench``: what a run costs on this machine, each figure next to its baseline as a ratio.
+
+This module is its command line: the flags, the sections in order, the report and the JSON.
+
+Sections (each figure's baseline is measured in the same run):
+- env: physics-only frames/s, and per render setting the render time and env frames/s with
+  rendering (baseline: dm_control's full effects, the paper's pixels);
+- replay: add time, sample time at the batch size and bytes per transition for each place the
+  frames can live (baseline: host numpy);
+- updates: seconds per update at the batch size for each agent under each execution mode
+  (baseline: fp32 eager). Modes are ``+``-joined tokens: bf16 (autocast), channels_last, compile,
+  cudagraphs (torch.compile mode reduce-overhead; CUDA only), replay_device, replay_pinned. The
+  modes of one agent run round-robin, one update each per round, so a change in machine load
+  hits all of them alike; a mode that fails is reported with its error and the rest go on;
+- e2e: env frames/s of a short real training run (the stream, env stepping, acting, replay,
+  updates through Lightning; no evaluation episodes), per agent and mode (baseline: fp32 eager);
+- projection (labelled as such, not a measurement): the paper grid's hours from the e2e figures.
+
+Usage: shiftnorm-bench [--agents drqv2,shiftnorm] [--modes fp32,bf16,...] [--updates 3]
+                       [--e2e-modes fp32,bf16+channels_last+compile] [--json runs/bench.json]
+docs/benchmarks.md has the figures measured so far and what they mean.
+
+Modules, one job each: ``cli`` (flags, the run, the JSON), ``modes`` (mode tokens -> config
+overrides), ``env``, ``replay`` (with ``recording``: the real env steps it replays), ``update``,
+``e2e`` (the measurements), ``projection``, ``machine`` (machine facts), ``printing`` (the console
+report, through ``table``), ``measure`` and ``trainer`` (what the measurements share).
+The package's ``__init__`` imports nothing, so importing one module does not load the others'
+dependencies.
+"""
 
 from __future__ import annotations
 
@@ -12,7 +40,6 @@ from typing import Any
 
 import torch
 
-from shiftnorm import bench
 from shiftnorm.bench.concurrent_eval import bench_concurrent_eval
 from shiftnorm.bench.e2e import bench_e2e
 from shiftnorm.bench.env import RENDER_SETTINGS, bench_env
@@ -39,7 +66,7 @@ log = logging.getLogger("shiftnorm.bench")
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     """The flags; defaults differ on a GPU, where updates are milliseconds and more modes apply."""
     cuda = torch.cuda.is_available()
-    p = argparse.ArgumentParser(prog="shiftnorm-bench", description=bench.__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="shiftnorm-bench", description=__doc__.splitlines()[0])
     p.add_argument("--agents", default="drqv2,shiftnorm", help="comma-separated agent configs")
     p.add_argument("--modes", default=GPU_UPDATE_MODES if cuda else CPU_UPDATE_MODES, help="update modes")
     p.add_argument("--task", default="cartpole_swingup")

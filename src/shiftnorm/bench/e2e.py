@@ -19,7 +19,7 @@ from shiftnorm.agents.online import OnlineAgent
 from shiftnorm.bench.measure import short_error, sync, with_ratios
 from shiftnorm.bench.modes import mode_overrides, unavailable
 from shiftnorm.bench.trainer import bench_trainer
-from shiftnorm.conf import compose_config
+from shiftnorm.config.compose import compose_config
 
 log = logging.getLogger(__name__)
 

@@ -9,7 +9,7 @@ import numpy as np
 
 from shiftnorm.bench.machine import gl_renderer
 from shiftnorm.bench.measure import with_ratios
-from shiftnorm.conf import compose_config
+from shiftnorm.config.compose import compose_config
 from shiftnorm.envs.dmc import DMCPixels, RenderEffects
 
 # Render settings, cheapest last; "full" (all effects, dm_control's pixels) is the baseline.

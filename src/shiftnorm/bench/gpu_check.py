@@ -24,7 +24,7 @@ def run_progress(store: Path, run_name: str, target_frames: int) -> dict[str, An
     """Frames reached, frames/s and the evaluation curve of the newest run named ``run_name``."""
     import mlflow
 
-    from shiftnorm.tracking import newest_run
+    from shiftnorm.runtime.tracking import newest_run
 
     uri = f"sqlite:///{store.resolve()}"
     run = newest_run(uri, run_name)

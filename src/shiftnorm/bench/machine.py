@@ -31,7 +31,7 @@ def machine() -> dict[str, Any]:
         # how idle OpenMP threads wait: PASSIVE stops them spinning on cores other processes need
         "OMP_WAIT_POLICY": os.environ.get("OMP_WAIT_POLICY"),
         "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS"),
-        "malloc": shiftnorm.MALLOC,  # freed tensors kept in the heap or not (shiftnorm.memory)
+        "malloc": shiftnorm.MALLOC,  # freed tensors kept in the heap or not (shiftnorm.runtime.memory)
         "device": torch.cuda.get_device_name(0) if torch.cuda.is_available() else "cpu",
     }
     try:

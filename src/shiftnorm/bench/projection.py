@@ -7,7 +7,7 @@ from typing import Any
 
 from omegaconf import OmegaConf
 
-from shiftnorm.conf import CONF_DIR, compose_config
+from shiftnorm.config.compose import CONF_DIR, compose_config
 from shiftnorm.paper import DMC_EPISODE_FRAMES, PAPER_AGENTS
 
 PAPER_SEEDS = 5  # F.1

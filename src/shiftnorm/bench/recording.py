@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from shiftnorm.bench.measure import sync
-from shiftnorm.conf import compose_config
+from shiftnorm.config.compose import compose_config
 from shiftnorm.envs.dmc import DMCPixels
 from shiftnorm.replay.storage import FrameRingStorage
 

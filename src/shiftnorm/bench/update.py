@@ -24,7 +24,7 @@ from shiftnorm.bench.measure import short_error, sync, with_ratios
 from shiftnorm.bench.modes import mode_overrides, unavailable
 from shiftnorm.bench.recording import RecordedSteps
 from shiftnorm.bench.trainer import bench_trainer
-from shiftnorm.conf import compose_config
+from shiftnorm.config.compose import compose_config
 from shiftnorm.data.batch import Batch
 from shiftnorm.data.fixed_batches import FixedBatches
 from shiftnorm.replay.sampler import NStepSampler

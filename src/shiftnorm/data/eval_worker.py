@@ -16,7 +16,7 @@ from collections.abc import Callable
 from typing import Any
 
 from shiftnorm.data.batch import EvalRecord
-from shiftnorm.evaluation import Policy
+from shiftnorm.data.eval_episodes import Policy
 
 # snapshot() -> (a policy acting with a copy of the current weights, that copy's state_dict on the CPU)
 Snapshot = Callable[[], tuple[Policy, dict[str, Any]]]

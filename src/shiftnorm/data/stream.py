@@ -21,13 +21,13 @@ import numpy as np
 from torch.utils.data import IterableDataset
 
 from shiftnorm.data.batch import Batch, EpisodeRecord, EvalRecord
+from shiftnorm.data.eval_episodes import Policy, run_episodes
 from shiftnorm.data.eval_worker import EvalWorker
 from shiftnorm.envs.dmc import DMCPixels, TimeStep
-from shiftnorm.evaluation import Policy, run_episodes
 from shiftnorm.replay.archive import ReplayArchive
 from shiftnorm.replay.sampler import NStepSampler
 from shiftnorm.replay.storage import FrameRingStorage
-from shiftnorm.video import EvalVideos
+from shiftnorm.runtime.videos import EvalVideos
 
 MAX_STOP_WAIT_FRAMES = 1000  # one DMC episode: a stop waits at most this long for an episode end
 

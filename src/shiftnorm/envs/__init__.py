@@ -1,0 +1,1 @@
+"""DeepMind Control pixel environments: action repeat, frame stack, camera, rendering, seeding."""

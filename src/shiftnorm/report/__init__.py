@@ -1,9 +1,4 @@
-"""``shiftnorm-report``: Table 2, IQM with bootstrap CIs, learning-curve figures and one Markdown page
-from the run folders of a pipeline profile (``results/<profile>/<agent>-<task>-s<seed>/``).
-
-The run list always comes from ``params.yaml`` (profile.agents x tasks x seeds), never from what lies
-in ``results/``: missing and partial runs are reported as such, never filled in or extrapolated.
-"""
+"""Table 2, IQM with bootstrap CIs, curves and a Markdown page from the runs (``shiftnorm-report``)."""
 
 from __future__ import annotations
 

@@ -3,6 +3,9 @@
 Reads the run grid from params.yaml and each run folder ``<runs>/<profile.name>/<agent>-<task>-s<seed>``,
 and writes into ``--out``: README.md (the page), table2.md/.csv, iqm.csv, summary.json, curves.csv
 and the PNG figures. Bad input: one line on stderr naming the bad path or key, exit code 2.
+
+The run list always comes from ``params.yaml`` (profile.agents x tasks x seeds), never from what lies
+in ``results/``: missing and partial runs are reported as such, never filled in or extrapolated.
 """
 
 from __future__ import annotations
@@ -12,7 +15,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from shiftnorm.grid import RESULTS_DIR
+from shiftnorm.pipeline.grid import RESULTS_DIR
 from shiftnorm.report import ReportError
 from shiftnorm.report.exports import run_counts, summary, write_curves_csv, write_summary_json
 from shiftnorm.report.figures import (

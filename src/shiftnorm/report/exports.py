@@ -8,7 +8,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from shiftnorm.grid import Profile
+from shiftnorm.pipeline.grid import Profile
 from shiftnorm.report.iqm import IQMRow
 from shiftnorm.report.runs import COMPLETE, MISSING, PARTIAL, Run
 from shiftnorm.report.stats import STD_NAME

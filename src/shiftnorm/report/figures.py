@@ -172,7 +172,7 @@ def shift_figure(path: Path, run: Run) -> Path:
 
 def frames_figure(path: Path, run: Run, count: int = 6) -> Path:
     """``count`` frames evenly spaced through the run's final evaluation video, in one row."""
-    from shiftnorm.video import decode_frames, frame_strip
+    from shiftnorm.runtime.videos import decode_frames, frame_strip
 
     if run.final_video is None:
         raise ValueError(f"{run.name} has no final video")

@@ -6,7 +6,7 @@ import csv
 from dataclasses import dataclass
 from pathlib import Path
 
-from shiftnorm.grid import Profile
+from shiftnorm.pipeline.grid import Profile
 from shiftnorm.report.stats import (
     BOOTSTRAP_REPS,
     BOOTSTRAP_SEED,

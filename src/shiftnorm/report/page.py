@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-from shiftnorm.grid import Profile
+from shiftnorm.pipeline.grid import Profile
 from shiftnorm.report.budgets import fmt_frames
 from shiftnorm.report.exports import run_counts
 from shiftnorm.report.figures import ABLATION_LABELS, ABLATION_VARIANTS, shift_drift_note

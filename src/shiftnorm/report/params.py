@@ -1,6 +1,6 @@
 """The run grid of a profile, read from the composed pipeline config (``params.yaml``).
 
-The rules live in ``shiftnorm.grid`` (the pipeline reads the same file by them); here its errors
+The rules live in ``shiftnorm.pipeline.grid`` (the pipeline reads the same file by them); here its errors
 become ReportError, which the report CLI turns into one line and exit code 2.
 """
 
@@ -8,8 +8,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from shiftnorm import grid
-from shiftnorm.grid import Profile
+from shiftnorm.pipeline import grid
+from shiftnorm.pipeline.grid import Profile
 from shiftnorm.report import ReportError
 
 __all__ = ["Profile", "load_profile"]

@@ -17,9 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from shiftnorm.grid import Profile, run_folder, run_name
+from shiftnorm.pipeline.grid import Profile, run_folder, run_name
 from shiftnorm.report import ReportError
-from shiftnorm.video import VIDEO_DIR, newest_video
+from shiftnorm.runtime.videos import VIDEO_DIR, newest_video
 
 COMPLETE, PARTIAL, MISSING = "complete", "partial", "missing"
 STATUSES = ("FINISHED", "FAILED", "KILLED")

@@ -6,8 +6,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from shiftnorm.grid import Profile
 from shiftnorm.paper import PAPER_AGENTS
+from shiftnorm.pipeline.grid import Profile
 from shiftnorm.report.budgets import BUDGETS, FINAL, Budget, Lookup, final_value, value_at
 from shiftnorm.report.published import (
     DRQV2_ACTION_REPEAT,

@@ -2,7 +2,7 @@
 
 Every problem becomes one line naming the key, the value and what is allowed; ``shiftnorm-train``
 prints them and exits with code 2. Types, defaults and ranges come from one place,
-``shiftnorm.schema``; an agent's ``model`` block is checked against the ``__init__`` annotations of
+``shiftnorm.config.keys``; an agent's ``model`` block is checked against the ``__init__`` annotations of
 the class its ``_target_`` names (ranges: ``schema.MODEL_RANGES``), so a new agent needs no entry
 here. Then come the constraints between keys, and the checks of values whose effect would otherwise
 show only later: a first update that could not draw a batch, a replay larger than the memory there
@@ -22,8 +22,8 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
+from shiftnorm.config.keys import MODEL_MAPPINGS, MODEL_RANGES, Allowed, TrainConfig
 from shiftnorm.paper import DMC_EPISODE_FRAMES
-from shiftnorm.schema import MODEL_MAPPINGS, MODEL_RANGES, Allowed, TrainConfig
 
 
 class ConfigError(ValueError):

@@ -12,8 +12,8 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from omegaconf import DictConfig
 
-_SOURCE_CONF = Path(__file__).resolve().parents[2] / "conf"  # a source tree or an editable install
-_PACKAGED_CONF = Path(__file__).resolve().parent / "_conf"  # a wheel or `pip install .` (setup.py)
+_SOURCE_CONF = Path(__file__).resolve().parents[3] / "conf"  # a source tree or an editable install
+_PACKAGED_CONF = Path(__file__).resolve().parents[1] / "_conf"  # a wheel or `pip install .` (setup.py)
 CONF_DIR = _PACKAGED_CONF if (_PACKAGED_CONF / "config.yaml").is_file() else _SOURCE_CONF
 
 
@@ -26,7 +26,7 @@ def compose_config(
     """
     from hydra import compose, initialize_config_dir
 
-    from shiftnorm.schema import register
+    from shiftnorm.config.keys import register
 
     register()  # conf/config.yaml's first default: the schema's values
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):

@@ -2,7 +2,7 @@
 
 Why dataclasses: a key is one line here (its type annotation, its default, its range), so a new key
 is one edit and cannot drift from a second table. Hydra reads the defaults from this module (they are
-registered as the ``schema`` config that ``conf/config.yaml`` lists first); ``shiftnorm.config``
+registered as the ``schema`` config that ``conf/config.yaml`` lists first); ``shiftnorm.config.validate``
 checks a composed config's types and ranges against the same fields. The schema is registered as a
 plain mapping, not as a Hydra structured config, so that a bad value reaches our validation (one line,
 exit 2) instead of failing inside Hydra's composition with a traceback-shaped message, and so that
@@ -83,7 +83,7 @@ class CheckpointConfig:
 
 @dataclass(kw_only=True)
 class VideoConfig:
-    # One episode of an evaluation, as an MP4 artifact videos/step_<env frame>.mp4 (shiftnorm.video).
+    # One episode of an evaluation, as an MP4 artifact videos/step_<env frame>.mp4 (shiftnorm.runtime.videos).
     enabled: bool = True
     # every Nth evaluation (the one at frame 0 is the 0th); 0: none
     every_evals: int = setting(10, NON_NEGATIVE_INT)

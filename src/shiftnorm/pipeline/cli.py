@@ -30,11 +30,11 @@ import yaml
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from shiftnorm import grid
-from shiftnorm.conf import compose_config
-from shiftnorm.grid import PROFILE_KEYS, RESULTS_DIR, ProfileError, run_folder, run_name
-from shiftnorm.tracking import flatten, resolve_tracking_uri
-from shiftnorm.video import VIDEO_DIR, newest_video, video_frame
+from shiftnorm.config.compose import compose_config
+from shiftnorm.pipeline import grid
+from shiftnorm.pipeline.grid import PROFILE_KEYS, RESULTS_DIR, ProfileError, run_folder, run_name
+from shiftnorm.runtime.tracking import flatten, resolve_tracking_uri
+from shiftnorm.runtime.videos import VIDEO_DIR, newest_video, video_frame
 
 SHIFT_SERIES = ("mu_x", "mu_y", "sigma_x", "sigma_y")  # logged as aug/<name> by agents with a learned shift
 
@@ -57,7 +57,7 @@ def write_params(path: Path, overrides: list[str] | None = None) -> None:
 
 
 def load_profile(params_path: Path) -> dict[str, Any]:
-    """params.yaml's profile as a mapping, checked by ``shiftnorm.grid``; PipelineError otherwise."""
+    """params.yaml's profile as a mapping, checked by ``shiftnorm.pipeline.grid``; PipelineError otherwise."""
     try:
         return grid.load_profile(params_path).as_mapping()
     except ProfileError as exc:
@@ -236,7 +236,7 @@ def train_cell(params_path: Path, agent: str, task: str, seed: int, launch_dir: 
     import torch
     from mlflow.tracking import MlflowClient
 
-    from shiftnorm.progress import quiet_library_output
+    from shiftnorm.runtime.progress import quiet_library_output
     from shiftnorm.train import run
 
     quiet_library_output()

@@ -1,0 +1,1 @@
+"""A run's configuration: keys declared (``keys``), conf/ composed (``compose``), checked (``validate``)."""

@@ -1,0 +1,5 @@
+"""``python -m shiftnorm.pipeline``: the same as ``shiftnorm-pipeline``."""
+
+from shiftnorm.pipeline.cli import main
+
+main()
