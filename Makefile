@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 ARGS ?=
 
-.PHONY: install train test lint format bench params repro report docker-smoke learn-check video-ui-check mutation clean
+.PHONY: install train test test-fast lint format bench params repro report docker-smoke learn-check video-ui-check mutation clean
 
 $(BIN)/shiftnorm-train: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -24,10 +24,16 @@ train: install
 # thread; two workers of two threads oversubscribe 2 cores). --durations: the slowest tests, for
 # keeping CI under its 45 minutes.
 TEST_WORKERS ?= 2
+PYTEST = OMP_NUM_THREADS=$${OMP_NUM_THREADS:-1} $(BIN)/python -m pytest tests -n $(TEST_WORKERS) --dist loadfile
 test: install
 	$(BIN)/ruff check src tests
 	$(BIN)/ruff format --check src tests
-	OMP_NUM_THREADS=$${OMP_NUM_THREADS:-1} $(BIN)/python -m pytest tests -n $(TEST_WORKERS) --dist loadfile --durations=25
+	$(PYTEST) --durations=25
+
+# The inner loop: the unit and value tests, none of the tests marked `system` (they train, start a
+# CLI process or a server, or install); a few minutes on 2 cores.
+test-fast: install
+	$(PYTEST) -m "not system and not learning" --durations=10
 
 lint: install
 	$(BIN)/ruff check src tests

@@ -30,8 +30,11 @@ AGENTS=(drqv2 shiftnorm)
 TASK=cartpole_swingup
 SEED=1
 if [ "$DRY" = 1 ]; then
-    TOTAL_S=${GPU_CHECK_SECONDS:-300}
-    BENCH_S=${GPU_CHECK_BENCH_SECONDS:-120}
+    # budgets far above the toy sizes' need (~2 min alone on 2 cores): the dry run checks the phases
+    # and the JSON, not the deadline, which must not bind however busy the machine is (the deadline's
+    # path, a run cut short, is tested on its own)
+    TOTAL_S=${GPU_CHECK_SECONDS:-1500}
+    BENCH_S=${GPU_CHECK_BENCH_SECONDS:-600}
     FRAMES=${GPU_CHECK_FRAMES:-400}
     MODE=${GPU_CHECK_TRAIN_MODE:-fp32}
     BENCH_MODES=${GPU_CHECK_BENCH_MODES:-fp32}

@@ -40,12 +40,14 @@ def _ratios_hold(rows, key, baseline, ratio_key="ratio"):
         assert row[ratio_key] == pytest.approx(row[key] / baseline, rel=1e-12)
 
 
+@pytest.mark.system
 def test_report_names_the_machine_and_the_load(report):
     assert {"date", "command", "args", "machine", "load_before", "load_after"} <= set(report)
     assert {"cpu", "cpu_cores", "torch", "device", "MUJOCO_GL"} <= set(report["machine"])
     assert len(report["load_before"]) == 3
 
 
+@pytest.mark.system
 def test_env_physics_and_every_render_setting_against_full_effects(report):
     env = report["env"]
     assert env["physics_frames_per_s"] > 0 and env["renderer"]
@@ -58,6 +60,7 @@ def test_env_physics_and_every_render_setting_against_full_effects(report):
     assert rows["none"]["mean_abs_pixel_diff_vs_full"] > 0  # cheaper pixels are other pixels
 
 
+@pytest.mark.system
 def test_replay_locations_against_host(report):
     rows = {r["frames_on"]: r for r in report["replay"]["rows"]}
     assert set(rows) == {"host", "device", "pinned"}
@@ -69,6 +72,7 @@ def test_replay_locations_against_host(report):
     assert rows["device"]["bytes_per_transition"] == host["bytes_per_transition"]
 
 
+@pytest.mark.system
 def test_updates_per_mode_against_fp32_eager(report):
     up = report["updates"]
     rows = {r["mode"]: r for r in up["rows"]}
@@ -81,6 +85,7 @@ def test_updates_per_mode_against_fp32_eager(report):
     assert rows["cudagraphs"]["status"].startswith("skipped") and rows["cudagraphs"]["ratio"] is None
 
 
+@pytest.mark.system
 def test_e2e_frames_per_s_against_fp32_eager(report):
     rows = {r["mode"]: r for r in report["e2e"]["rows"]}
     assert set(rows) == {"fp32", "bf16"} and all(r["status"] == "ok" for r in rows.values())
@@ -89,6 +94,7 @@ def test_e2e_frames_per_s_against_fp32_eager(report):
     _ratios_hold(report["e2e"]["rows"], "frames_per_s", rows["fp32"]["frames_per_s"])
 
 
+@pytest.mark.system
 def test_projection_is_labelled_and_follows_from_the_measured_figures(report):
     proj = report["projection"]
     assert proj["kind"].startswith("PROJECTION") and proj["seeds"] == 5 and len(proj["tasks"]) == 9

@@ -25,6 +25,7 @@ def _metrics(client: mlflow.MlflowClient, run_id: str) -> dict[str, list[tuple[i
     }
 
 
+@pytest.mark.system
 def test_concurrent_evaluation_matches_the_sequential_run(finished_tiny_run, tmp_path_factory):
     _, sequential, launch = finished_tiny_run
     client_seq = mlflow.MlflowClient(f"sqlite:///{launch}/mlflow.db")

@@ -119,6 +119,7 @@ def test_garbage_checkpoint_is_refused_and_left_untouched(in_tmp, capsys):
     assert _listing(in_tmp) == ["frame-000000001000.ckpt"]
 
 
+@pytest.mark.system
 def test_cli_prints_one_line_per_error_without_traceback(tmp_path):
     env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
     proc = subprocess.run(
@@ -164,6 +165,7 @@ def test_resume_may_change_execution_modes_but_not_rendering():
         ("+seed=3", "Could not append to config. An item is already at 'seed'"),
     ],
 )
+@pytest.mark.system
 def test_a_config_hydra_cannot_compose_exits_2_and_writes_nothing(override, listing, tmp_path):
     """Hydra's own message (the listing of the group's options) is kept; the exit code is ours."""
     env = {k: v for k, v in os.environ.items() if k not in ("MLFLOW_TRACKING_URI", "HYDRA_FULL_ERROR")}

@@ -84,6 +84,7 @@ def ddpg_run(tmp_path_factory):
     return tiny_run(tmp_path_factory.mktemp("ddpg"), ["agent=ddpg", "eval_every_frames=1000"])
 
 
+@pytest.mark.system
 def test_tiny_ddpg_run_logs_eval_reward_against_frames(ddpg_run):
     cfg, outcome, client = ddpg_run
     run = client.get_run(outcome.run_id)

@@ -43,6 +43,7 @@ def _metrics(client: mlflow.MlflowClient, run_id: str) -> dict[str, list[tuple[i
     }
 
 
+@pytest.mark.system
 def test_videos_are_logged_per_evaluation_and_decode_with_the_episode_frames(video_runs):
     _, (launch, outcome, client), _ = video_runs
     names = sorted(a.path for a in client.list_artifacts(outcome.run_id, "videos"))
@@ -53,6 +54,7 @@ def test_videos_are_logged_per_evaluation_and_decode_with_the_episode_frames(vid
     assert frames.std() > 5  # a picture, not a blank
 
 
+@pytest.mark.system
 def test_recording_changes_no_metric_and_no_rng_stream(video_runs):
     _, (_, outcome, client), (_, outcome_off, client_off) = video_runs
     with_videos, without = _metrics(client, outcome.run_id), _metrics(client_off, outcome_off.run_id)
@@ -61,6 +63,7 @@ def test_recording_changes_no_metric_and_no_rng_stream(video_runs):
     assert [a.path for a in client_off.list_artifacts(outcome_off.run_id) if a.path == "videos"] == []
 
 
+@pytest.mark.system
 def test_render_view_reads_the_state_only():
     """A larger render of every step leaves the episode, its observations and returns unchanged."""
 
@@ -116,6 +119,7 @@ def _final_ckpt(launch: Path, run_id: str) -> Path:
     return launch / "checkpoints" / "drqv2-cartpole_swingup-s1" / run_id / "final.ckpt"
 
 
+@pytest.mark.system
 def test_shiftnorm_eval_reproduces_the_last_evaluation(video_runs, monkeypatch, capsys):
     _, (launch, outcome, client), _ = video_runs
     last = client.get_metric_history(outcome.run_id, "eval/episode_reward")[-1]
@@ -137,6 +141,7 @@ def test_shiftnorm_eval_reproduces_the_last_evaluation(video_runs, monkeypatch, 
     assert decode_frames(video).shape == (VIDEO_FRAMES, 84, 84, 3)  # the env's own pixels
 
 
+@pytest.mark.system
 def test_shiftnorm_eval_by_training_run_id_uses_the_final_weights(video_runs, monkeypatch, capsys):
     """By run id: the final.ckpt artifact; its weights (one update past the last evaluation) act on
     the seed's first evaluation episodes. The same weights, acting here by hand, give the same return."""
@@ -165,6 +170,7 @@ def _bad(argv: list[str], cwd: Path, capsys) -> str:
     return err[0]
 
 
+@pytest.mark.system
 def test_shiftnorm_eval_bad_input_exits_2_with_one_line(video_runs, tmp_path, monkeypatch, capsys):
     _, (launch, outcome, _), _ = video_runs
     ckpt = _final_ckpt(launch, outcome.run_id)
@@ -191,6 +197,7 @@ def test_shiftnorm_eval_bad_input_exits_2_with_one_line(video_runs, tmp_path, mo
     assert list(tmp_path.glob("mlflow.db")) == []  # nothing written for bad input
 
 
+@pytest.mark.system
 def test_shiftnorm_eval_command_exit_code(tmp_path):
     proc = subprocess.run(
         [sys.executable, "-m", "shiftnorm.evaluate", "checkpoint=/nope"],

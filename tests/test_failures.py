@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import mlflow
 import numpy as np
+import pytest
 import torch
 
 from shiftnorm.agents.drqv2 import DrQV2
@@ -12,6 +13,8 @@ from shiftnorm.runtime.checkpoints import StreamLoader, checkpoints_in, read_sta
 from shiftnorm.train import build, train
 
 from .conftest import TINY, compose_config
+
+pytestmark = pytest.mark.system  # a real tiny training run
 
 OVERRIDES = [*TINY, "task.num_train_frames=2000", "eval_every_frames=0", "checkpoint.every_frames=1000"]
 

@@ -27,13 +27,14 @@ def dry_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, dict,
     env["PYTHON"] = sys.executable
     env["MLFLOW_TRACKING_URI"] = f"sqlite:///{work}/elsewhere.db"  # the script's runs keep their own stores
     proc = subprocess.run(
-        ["bash", str(ROOT / "scripts" / "gpu_check.sh")], env=env, capture_output=True, text=True, timeout=600
+        ["bash", str(ROOT / "scripts" / "gpu_check.sh")], env=env, capture_output=True, text=True, timeout=1800
     )
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     report = json.loads((out / "gpu-check.json").read_text())
     return out, work, report, proc.stdout
 
 
+@pytest.mark.system
 def test_the_dry_run_writes_checks_bench_and_both_runs(dry_run) -> None:
     out, _, report, _ = dry_run
     assert report["checks"]["cuda_available"] is False and report["checks"]["device"] == "cpu"
@@ -48,6 +49,7 @@ def test_the_dry_run_writes_checks_bench_and_both_runs(dry_run) -> None:
         assert (out / name).stat().st_size > 0, name
 
 
+@pytest.mark.system
 def test_each_run_reports_what_its_mlflow_run_logged(dry_run) -> None:
     _, work, report, _ = dry_run
     for agent, run in report["runs"].items():

@@ -16,6 +16,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.system  # pip installs into fresh virtual environments
+
 ROOT = Path(__file__).resolve().parents[1]
 
 

@@ -143,6 +143,7 @@ def test_thresholds_are_set_for_every_agent_of_the_check() -> None:
     assert CHECK["baseline"] == "random" and len(CHECK["seeds"]) >= 2
 
 
+@pytest.mark.system
 def test_the_command_runs_each_agent_and_the_random_policy_and_fails_below_threshold(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -191,6 +192,7 @@ def test_the_command_runs_each_agent_and_the_random_policy_and_fails_below_thres
         assert all(0.0 <= float(r["eval_return"]) <= 1000.0 for r in rows)
 
 
+@pytest.mark.system
 def test_the_command_rejects_an_agent_without_threshold(tmp_path: Path) -> None:
     proc = subprocess.run(
         [sys.executable, "-m", "shiftnorm.learn_check", "--agents", "sac", "--work", str(tmp_path)],

@@ -15,6 +15,8 @@ import pytest
 
 from .conftest import TINY
 
+pytestmark = pytest.mark.system  # an MLflow server and two trainings
+
 BIN = Path(sys.executable).parent
 
 

@@ -35,6 +35,7 @@ def test_a_checkpoint_of_the_old_layout_loads_strictly(agent: str) -> None:
     assert list(ckpt["callbacks"]) == ["FrameCheckpointer"]  # the resume callback's state is found by name
 
 
+@pytest.mark.system
 @pytest.mark.parametrize("agent", ["drqv2", "shiftnorm"])
 def test_shiftnorm_eval_replays_the_old_checkpoints_last_evaluation(agent, tmp_path, monkeypatch, capsys):
     path = OLD / f"{agent}-final.ckpt"

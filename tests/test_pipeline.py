@@ -59,6 +59,7 @@ def test_every_cell_of_every_profile_composes_and_validates(name):
                 assert cfg.agent.replay.batch_size in (128, 256)
 
 
+@pytest.mark.system
 @pytest.mark.parametrize("name", PROFILES)
 def test_dvc_grid_follows_the_profile(tmp_path, name):
     for f in ("dvc.yaml", ".dvc/config"):
@@ -96,6 +97,7 @@ TINY_TRAIN = {
 }
 
 
+@pytest.mark.system
 def test_bad_params_give_one_line_errors(tmp_path):
     with pytest.raises(PipelineError, match="no such file"):
         load_profile(tmp_path / "absent.yaml")
@@ -151,6 +153,7 @@ def assert_shift_within_its_sgd_bound(client, run_id: str, shift: list[dict]) ->
         assert moved > 0.0, series  # the shift does learn: neither mu nor sigma is frozen
 
 
+@pytest.mark.system
 def test_one_cell_writes_its_stage_outputs_and_the_report_reads_them(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)

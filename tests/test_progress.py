@@ -7,6 +7,7 @@ import itertools
 import re
 
 import numpy as np
+import pytest
 
 from shiftnorm.data.stream import OnlineStream
 from shiftnorm.envs.dmc import DMCPixels
@@ -38,6 +39,7 @@ def _stream(num_seed_frames: int) -> OnlineStream:
     )
 
 
+@pytest.mark.system
 def test_bar_counts_frames_through_seed_phase_and_evaluation():
     stream = _stream(num_seed_frames=40)
     out = io.StringIO()  # not a terminal: the bar redraws on a phase change, not on every step

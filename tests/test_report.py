@@ -345,6 +345,7 @@ def test_figures_page_and_cli_output(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert not list((out / "figures").glob("shift_*.png"))
 
 
+@pytest.mark.system
 def test_cli_bad_params_is_one_line_and_exit_2(tmp_path: Path) -> None:
     params = tmp_path / "params.yaml"
     params.write_text(

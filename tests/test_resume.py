@@ -1,4 +1,11 @@
-"""Exact resume: a run SIGKILLed after a checkpoint and restarted matches an uninterrupted run."""
+"""Exact resume of DrQ-v2 through submitit's preemption sequence, and what a run prints.
+
+The helpers here are shared with test_resume_matrix.py, which stops ShiftNorm and SAC runs with
+SIGTERM and SIGKILL (DrQ-v2's update is a subset of ShiftNorm's). No test waits a fixed time: a
+signal is sent once the run has logged that its stop signals are handled (``wait_until_ready``),
+and a SIGKILL after a checkpoint freezes the run first (``freeze_then_kill``), so a fast machine
+cannot finish the run before the kill lands.
+"""
 
 from __future__ import annotations
 
@@ -14,6 +21,8 @@ import mlflow
 import pytest
 
 from tests.conftest import CHEAP_PIXELS
+
+pytestmark = pytest.mark.system  # every test runs shiftnorm-train as a process
 
 RUN = "drqv2-cartpole_swingup-s1"
 TINY_CLI = [
@@ -74,8 +83,35 @@ def wait_for(path_glob: str, root: Path, proc: subprocess.Popen, timeout_s: floa
             return
         if proc.poll() is not None:
             raise AssertionError(f"run ended early:\n{proc.stdout.read()}")
-        time.sleep(0.2)
+        time.sleep(0.05)
     raise AssertionError(f"{path_glob} did not appear")
+
+
+# What a run logs (to its train.log too) once its stop-signal handlers are in place: a signal sent
+# before this line could reach Lightning's handler or the default one instead.
+READY = "a checkpoint at the next episode end, then stop"
+
+
+def wait_until_ready(root: Path, proc: subprocess.Popen, starts: int = 1, timeout_s: float = 300) -> None:
+    """Until ``starts`` runs launched under ``root`` (this one and those before it) have said READY."""
+    deadline = time.time() + timeout_s
+    while time.time() < deadline:
+        said = sum(p.read_text().count(READY) for p in root.rglob("train.log"))
+        if said >= starts:
+            return
+        if proc.poll() is not None:
+            raise AssertionError(f"run ended before it was ready:\n{proc.stdout.read()}")
+        time.sleep(0.05)
+    raise AssertionError(f"no run under {root} said it handles stop signals")
+
+
+def freeze_then_kill(proc: subprocess.Popen) -> None:
+    """SIGKILL, after SIGSTOP: the run can do nothing more (finish, write) between the check that
+    made the caller kill it and the kill."""
+    proc.send_signal(signal.SIGSTOP)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=60)
+    assert proc.returncode == -signal.SIGKILL
 
 
 @pytest.fixture(scope="module")
@@ -116,48 +152,6 @@ def test_a_run_prints_one_bar_no_library_chatter_and_one_summary_line(uninterrup
     )
 
 
-def test_sigkill_then_resume_matches_uninterrupted_run(uninterrupted, tmp_path):
-    proc = cli(tmp_path)
-    wait_for(f"checkpoints/{RUN}/*/frame-000000001000.ckpt", tmp_path, proc)
-    time.sleep(3.0)  # let it run on past the checkpoint, so there is work to lose and redo
-    proc.send_signal(signal.SIGKILL)
-    proc.wait(timeout=60)
-    (run_dir,) = (tmp_path / "checkpoints" / RUN).iterdir()
-    assert not (run_dir / "STATUS").exists()  # a SIGKILLed run never got to record an ending
-
-    resumed = cli(tmp_path)  # resume=auto finds the unfinished run
-    out, _ = resumed.communicate(timeout=900)
-    assert resumed.returncode == 0, out
-    assert "resuming MLflow run" in out
-
-    run, series = metrics_by_step(tmp_path)  # exactly one run: the same MLflow run continued
-    ref_run, ref = uninterrupted
-    assert run.info.status == "FINISHED" and ref_run.info.status == "FINISHED"
-    assert_same_metrics(series, ref)
-    assert ref["eval/episode_reward"].keys() == {0, 2000}
-    assert (run_dir / "STATUS").read_text().startswith("FINISHED")
-
-
-def test_sigterm_checkpoints_and_marks_the_run_killed(tmp_path):
-    proc = cli(tmp_path, "checkpoint.every_frames=0")
-    wait_for("runs/*/*/config.yaml", tmp_path, proc)  # written once the MLflow run exists
-    client = mlflow.MlflowClient(f"sqlite:///{tmp_path}/mlflow.db")
-    (run,) = client.search_runs(client.get_experiment_by_name("shiftnorm").experiment_id)
-    deadline = time.time() + 300
-    while not client.get_metric_history(run.info.run_id, "train/critic_loss"):  # updates have begun
-        assert time.time() < deadline and proc.poll() is None
-        time.sleep(0.5)
-    proc.send_signal(signal.SIGTERM)
-    out, _ = proc.communicate(timeout=300)
-    assert proc.returncode == 128 + signal.SIGTERM, out
-    assert re.search(r"KILLED at \d+/2000 frames after", out)  # the summary line of a stopped run
-    (run_dir,) = (tmp_path / "checkpoints" / RUN).iterdir()
-    ckpts = sorted(run_dir.glob("frame-*.ckpt"))
-    assert len(ckpts) == 1 and int(ckpts[0].stem.split("-")[1]) % 1000 == 0  # at an episode end
-    assert (run_dir / "STATUS").read_text().startswith("KILLED")
-    assert client.get_run(run.info.run_id).info.status == "KILLED"
-
-
 def _submitit_task_pid(root: Path, launcher: subprocess.Popen, timeout_s: float = 300) -> int:
     """The pid of the job's task process, which submitit's local executor starts (and restarts)."""
     deadline = time.time() + timeout_s
@@ -187,22 +181,16 @@ def test_submitit_preemption_checkpoints_requeues_and_continues_the_same_run(uni
         flags=("--multirun",),
     )
     pid = _submitit_task_pid(tmp_path / "submitit", proc)
-    client = mlflow.MlflowClient(f"sqlite:///{tmp_path}/mlflow.db")
-    deadline = time.time() + 300
-    while True:  # wait until updates have begun, so there is learned state to carry over
-        experiment = client.get_experiment_by_name("shiftnorm")
-        runs = client.search_runs(experiment.experiment_id) if experiment else []
-        if runs and client.get_metric_history(runs[0].info.run_id, "train/critic_loss"):
-            break
-        assert time.time() < deadline and proc.poll() is None, "no updates logged"
-        time.sleep(0.5)
+    wait_until_ready(tmp_path, proc)
+    # at frame ~0: the checkpoint comes at the first episode end (frame 1000), after 600 frames of
+    # updates (the seed phase is 400), so there is learned state to carry over
     os.kill(pid, signal.SIGUSR2)
     out, _ = proc.communicate(timeout=900)
     assert proc.returncode == 0, out
 
     logs = "\n".join(p.read_text() for p in (tmp_path / "submitit").rglob("*.out"))
     assert "received SIGUSR2: checkpointing at the next episode end" in logs
-    assert "Requeued job" in logs and "resuming MLflow run" in logs
+    assert "Requeued job" in logs and "frame-000000001000.ckpt (frame 1000)" in logs  # resumed there
     run, series = metrics_by_step(tmp_path)  # one MLflow run, continued by the requeued job
     ref_run, ref = uninterrupted
     assert run.info.status == "FINISHED"

@@ -6,19 +6,33 @@ after it is redone). ``checkpoint.keep_last=1`` prunes the older checkpoints, an
 runs with another ``perf.replay_frames`` (the same samples from a torch tensor instead of numpy).
 Every logged value must equal an uninterrupted run's: for ShiftNorm that needs mu, sigma and their
 optimizer, the momentum networks, the BatchNorm buffers and Eq. 9's running reference restored; for
-SAC log alpha and its optimizer. (DrQ-v2's own cases are in test_resume.py.)
+SAC log alpha and its optimizer. (DrQ-v2's own case, through submitit's preemption, is in test_resume.py.)
+
+Neither stop races the run: SIGTERM goes as soon as the run says it handles stop signals (frame ~0;
+its checkpoint comes at the first episode end, frame 1000, after 600 frames of updates), and SIGKILL
+as soon as the frame-2000 checkpoint exists, with the run frozen first (SIGSTOP).
 """
 
 from __future__ import annotations
 
+import re
 import signal
-import time
 from pathlib import Path
 
 import mlflow
 import pytest
 
-from tests.test_resume import TINY_CLI, assert_same_metrics, cli, metrics_by_step, wait_for
+from tests.test_resume import (
+    TINY_CLI,
+    assert_same_metrics,
+    cli,
+    freeze_then_kill,
+    metrics_by_step,
+    wait_for,
+    wait_until_ready,
+)
+
+pytestmark = pytest.mark.system  # every test runs shiftnorm-train as a process
 
 MATRIX_CLI = [
     *[o for o in TINY_CLI if not o.startswith(("task.num_train_frames", "checkpoint.", "eval_every"))],
@@ -40,20 +54,6 @@ def _run(cwd: Path, agent: str, *overrides: str):
     return cli(cwd, f"agent={agent}", *MATRIX_CLI, *overrides)
 
 
-def _wait_for_metric(store: Path, key: str, proc, after_frame: int = 0, timeout_s: float = 300) -> None:
-    client = mlflow.MlflowClient(f"sqlite:///{store}/mlflow.db")
-    deadline = time.time() + timeout_s
-    while time.time() < deadline:
-        experiment = client.get_experiment_by_name("shiftnorm")
-        runs = client.search_runs(experiment.experiment_id) if experiment else []
-        if runs and any(m.step > after_frame for m in client.get_metric_history(runs[0].info.run_id, key)):
-            return
-        if proc.poll() is not None:
-            raise AssertionError(f"run ended early:\n{proc.stdout.read()}")
-        time.sleep(0.3)
-    raise AssertionError(f"{key} past frame {after_frame} did not appear")
-
-
 def _uninterrupted(root: Path, agent: str):
     root.mkdir()
     proc = _run(root, agent)
@@ -70,19 +70,21 @@ def test_sigterm_then_sigkill_with_pruning_and_a_perf_change_resumes_exactly(age
     chain.mkdir()
     run_name = f"{agent}-cartpole_swingup-s1"
     first = _run(chain, agent)
-    _wait_for_metric(chain, "train/critic_loss", first)  # updates have begun
+    wait_until_ready(chain, first)
     first.send_signal(signal.SIGTERM)
     out, _ = first.communicate(timeout=300)
     assert first.returncode == 128 + signal.SIGTERM, out
+    assert re.search(r"KILLED at 1000/3000 frames after", out)  # the summary line of a stopped run
     (ckpt_dir,) = (chain / "checkpoints" / run_name).iterdir()
     assert (ckpt_dir / "STATUS").read_text().startswith("KILLED")
-    assert [p.name for p in ckpt_dir.glob("frame-*.ckpt")] == ["frame-000000001000.ckpt"]
+    assert [p.name for p in ckpt_dir.glob("frame-*.ckpt")] == ["frame-000000001000.ckpt"]  # at an episode end
+    client = mlflow.MlflowClient(f"sqlite:///{chain}/mlflow.db")
+    (stopped,) = client.search_runs(client.get_experiment_by_name("shiftnorm").experiment_id)
+    assert stopped.info.status == "KILLED"
 
     second = _run(chain, agent, "perf.replay_frames=pinned")
     wait_for(f"checkpoints/{run_name}/*/frame-000000002000.ckpt", chain, second)
-    _wait_for_metric(chain, "train/critic_loss", second, after_frame=2100)  # past the checkpoint
-    second.send_signal(signal.SIGKILL)
-    second.wait(timeout=60)
+    freeze_then_kill(second)
     assert sorted(p.name for p in ckpt_dir.glob("frame-*.ckpt")) == ["frame-000000002000.ckpt"]  # pruned
     assert not (ckpt_dir / "STATUS").exists()  # a SIGKILLed run records nothing
 

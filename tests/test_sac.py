@@ -232,6 +232,7 @@ def sac_run(tmp_path_factory):
     return tiny_run(tmp_path_factory.mktemp("sac"), overrides)
 
 
+@pytest.mark.system
 def test_tiny_sac_run_logs_eval_reward_and_sac_metrics_against_frames(sac_run):
     cfg, outcome, client = sac_run
     run = client.get_run(outcome.run_id)

@@ -80,6 +80,7 @@ def test_stream_stops_at_frame_budget_and_policy_sees_env_steps():
     assert not any(e for _, e in seen)
 
 
+@pytest.mark.system
 def test_evaluation_schedule_and_records():
     calls = []
 

@@ -24,6 +24,7 @@ def test_wait_policy_default_is_passive_and_a_users_choice_wins(given, expected)
     assert out.stdout.strip() == expected
 
 
+@pytest.mark.system
 def test_wait_policy_check_runs_the_bench_with_flags_it_accepts(tmp_path: Path):
     command = _child_command("drqv2", "cartpole_swingup", 64, 3, tmp_path / "out.json")
     assert command[1:3] == ["-m", "shiftnorm.bench"]

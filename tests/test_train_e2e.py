@@ -13,6 +13,8 @@ from shiftnorm.train import train
 
 from .conftest import TINY, compose_config
 
+pytestmark = pytest.mark.system  # real tiny training runs
+
 
 @pytest.fixture(scope="module")
 def finished_run(finished_tiny_run):
@@ -72,22 +74,37 @@ def test_checkpoint_round_trip(finished_run):
 
 
 def test_shiftnorm_run_logs_mu_sigma_series_that_move(in_tmp):
-    cfg = compose_config(["agent=shiftnorm", *TINY, "eval_every_frames=0"])
+    """Every update logged (log_every_frames = the 4 frames between updates), so consecutive values
+    are one optimizer step apart. The default shift optimizer is SGD (Algorithm 2 lines 24-25): mu
+    moves by exactly aug_lr times its gradient, ||mu_t - mu_t-1|| = aug_lr * ||dJ/dmu_t|| (Adam
+    would move it by ~aug_lr whatever the gradient). sigma = softplus(rho) steps on rho, so
+    |sigma_t - sigma_t-1| <= aug_lr * ||dJ/dsigma_t|| (sigmoid(rho)^2 <= 1), up to float32 rounding."""
+    cfg = compose_config(["agent=shiftnorm", *TINY, "eval_every_frames=0", "log_every_frames=4"])
+    assert cfg.agent.model.aug_optimizer == "sgd"
     outcome = train(cfg, in_tmp / "runs" / "sn", in_tmp)
     agent, run_id = outcome.agent, outcome.run_id
     client = _client(in_tmp)
     run = client.get_run(run_id)
     assert run.info.status == "FINISHED" and run.info.run_name == "shiftnorm-cartpole_swingup-s1"
-    num_updates = (1000 - 400) // 4
     aug_lr = cfg.agent.model.aug_lr
-    for key in ["aug/mu_x", "aug/mu_y", "aug/sigma_x", "aug/sigma_y"]:
-        history = client.get_metric_history(run_id, key)
-        steps = [m.step for m in history]
-        assert steps == sorted(steps) and steps[-1] == 1000 and len(steps) >= 5
-        values = np.array([m.value for m in history])
-        assert np.ptp(values) > 0, f"{key} never moved"
-        # Adam moves a parameter by at most ~lr per update
-        assert np.ptp(values) <= 1.5 * num_updates * aug_lr
+
+    def series(key: str) -> np.ndarray:
+        history = sorted(client.get_metric_history(run_id, key), key=lambda m: m.step)
+        return np.array([[m.step, m.value] for m in history])
+
+    mu_x, mu_y, sigma_x, sigma_y = (series(f"aug/{k}") for k in ("mu_x", "mu_y", "sigma_x", "sigma_y"))
+    grad_mu, grad_sigma = series("aug/grad_norm_mu"), series("aug/grad_norm_sigma")
+    steps = mu_x[:, 0]
+    assert steps[-1] == 1000 and len(steps) == (1000 - 400) // 4  # one value per update
+    for s in (mu_y, sigma_x, sigma_y, grad_mu, grad_sigma):
+        np.testing.assert_array_equal(s[:, 0], steps)
+    step_mu = np.hypot(np.diff(mu_x[:, 1]), np.diff(mu_y[:, 1]))
+    np.testing.assert_allclose(step_mu, aug_lr * grad_mu[1:, 1], rtol=1e-3, atol=1e-12)
+    ulp = np.spacing(np.float32(sigma_x[:, 1].max()))
+    for s in (sigma_x, sigma_y):
+        assert np.all(np.abs(np.diff(s[:, 1])) <= aug_lr * grad_sigma[1:, 1] + 2 * ulp)
+    for s in (mu_x, mu_y, sigma_x, sigma_y):
+        assert np.ptp(s[:, 1]) > 0, "never moved"
     sigma = client.get_metric_history(run_id, "aug/sigma_x")[0].value
     assert sigma == pytest.approx(cfg.agent.model.sigma_init, abs=1e-3)
     for key in [

@@ -45,6 +45,11 @@ class StopOnSignal:
                 self._previous[sig] = signal.signal(sig, self._handle)
         return self
 
+    @property
+    def handled(self) -> list[str]:
+        """The names of the signals handled here (none outside ``with``, or off the main thread)."""
+        return [signal.Signals(sig).name for sig in self._previous]
+
     def _handle(self, signum: int, frame: Any) -> None:
         if self.stop.is_set():
             raise KeyboardInterrupt  # second signal: stop now
@@ -78,3 +83,6 @@ class ReclaimSignals(L.Callback):
 
     def on_train_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
         self.signals.reclaim()
+        if self.signals.handled:  # (main thread only) from here on, a stop signal is ours
+            # also the readiness line that the resume tests wait for before they send a signal
+            log.info("%s: a checkpoint at the next episode end, then stop", ", ".join(self.signals.handled))
