@@ -27,7 +27,11 @@ def dry_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, dict,
     env["PYTHON"] = sys.executable
     env["MLFLOW_TRACKING_URI"] = f"sqlite:///{work}/elsewhere.db"  # the script's runs keep their own stores
     proc = subprocess.run(
-        ["bash", str(ROOT / "scripts" / "gpu_check.sh")], env=env, capture_output=True, text=True, timeout=1800
+        ["bash", str(ROOT / "scripts" / "gpu_check.sh")],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=1800,
     )
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     report = json.loads((out / "gpu-check.json").read_text())
