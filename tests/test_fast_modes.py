@@ -49,10 +49,16 @@ LOSSES = {
 }
 
 
-def _one_update(agent_name: str, precision: str, channels_last: bool, compile: bool = False):
+def _one_update(
+    agent_name: str,
+    precision: str,
+    channels_last: bool,
+    compile: bool = False,
+    overrides: tuple[str, ...] = (),
+):
     """(logged metrics, {param name: gradient at its optimizer step}, first conv output) of one update."""
     torch.manual_seed(0)  # identical initial weights in every mode
-    cfg = compose_config([f"agent={agent_name}", *TINY])
+    cfg = compose_config([f"agent={agent_name}", *TINY, *overrides])
     agent = hydra.utils.instantiate(cfg.agent.model, obs_shape=OBS, action_shape=(2,))
     apply_execution(agent, channels_last=channels_last, compile=compile)
     names = {p: n for n, p in agent.named_parameters()}
@@ -164,3 +170,42 @@ def test_fp32_update_is_reproducible_bit_for_bit():
     b_logged, b_grads, _ = _one_update("shiftnorm", "32-true", False)
     assert a_logged == b_logged
     assert all(torch.equal(a_grads[n], b_grads[n]) for n in a_grads)
+
+
+# --- Eq. 8 and Eq. 9 in bf16: each term's own gradient, which the overall bounds cannot see ---------
+# Both terms are a few % of the gradients they reach (Eq. 9: 3.8% of mu's, 2.6% of rho's; Eq. 8 at the
+# paper's lambda = 0.005: <1% of the encoder's), below bf16's rounding of the whole (7-13%), so a
+# term dropped in bf16 alone passes every bound above (measured: mu's gradient 0.11 from fp32's
+# without Eq. 9, within the 0.35 bound). Each term is checked on its own instead.
+def _encoder_and_shift(grads: dict[str, torch.Tensor]) -> torch.Tensor:
+    return torch.cat([grads[n].flatten() for n in sorted(grads) if n.startswith(("encoder.", "aug."))])
+
+
+def test_bf16_computes_eq9s_own_gradient_on_mu_and_sigma():
+    """Eq. 9's share: the gradient with it minus the gradient of the same update without it (the
+    rest of that update is the same computation, so it cancels), in bf16 against fp32. Measured:
+    within 0.033 (mu) and 0.018 (rho) relative L2; without Eq. 9 in bf16 the share is 0 (1.0)."""
+    off = ("agent.model.use_batchstats_eq9=false",)
+    shares = {}
+    for precision in ("32-true", "bf16-mixed"):
+        _, full, _ = _one_update("shiftnorm", precision, False)
+        _, without, _ = _one_update("shiftnorm", precision, False, overrides=off)
+        shares[precision] = {n: full[n] - without[n] for n in ("aug.mu", "aug.rho")}
+    for name in ("aug.mu", "aug.rho"):
+        exact, bf16 = shares["32-true"][name], shares["bf16-mixed"][name]
+        assert exact.norm() > 0, name  # the term reaches mu and sigma at all
+        assert _rel_norm(bf16, exact) <= 0.1, name
+
+
+def test_bf16_computes_eq8s_gradient_on_the_encoder():
+    """At lambda = 1 Eq. 8 is 37% of the encoder's and the shift's gradient (relative L2 of the
+    gradient without it), which bf16's rounding (13%) cannot hide: bf16 stays within 0.25 of fp32;
+    without Eq. 8 in bf16 it is 0.38 away (measured)."""
+    lam = ("agent.model.lam=1.0",)
+    _, exact, _ = _one_update("shiftnorm", "32-true", False, overrides=lam)
+    _, bf16, _ = _one_update("shiftnorm", "bf16-mixed", False, overrides=lam)
+    _, no_eq8, _ = _one_update(
+        "shiftnorm", "32-true", False, overrides=(*lam, "agent.model.use_similarity_eq8=false")
+    )
+    assert _rel_norm(_encoder_and_shift(no_eq8), _encoder_and_shift(exact)) > 0.3  # Eq. 8 is visible here
+    assert _rel_norm(_encoder_and_shift(bf16), _encoder_and_shift(exact)) <= 0.25

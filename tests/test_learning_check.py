@@ -26,6 +26,7 @@ from shiftnorm.learn_check import (
     main,
     train_command,
 )
+from tests.conftest import CHEAP_PIXELS
 
 CHECK = load_check_config(CONF_DIR / "learn_check.yaml")
 
@@ -138,9 +139,51 @@ def test_each_agent_gets_its_own_overrides_after_the_shared_ones(tmp_path: Path)
         load_check_config(tmp_path / "c.yaml")
 
 
-def test_thresholds_are_set_for_every_agent_of_the_check() -> None:
-    assert set(CHECK["agents"]) <= set(CHECK["thresholds"])
-    assert CHECK["baseline"] == "random" and len(CHECK["seeds"]) >= 2
+def test_a_check_config_without_a_threshold_for_one_of_its_agents_is_refused(tmp_path: Path) -> None:
+    bad = {**CHECK, "agents": ["drqv2", "sac"], "thresholds": {"drqv2": 150}}
+    OmegaConf.save(OmegaConf.create(bad), tmp_path / "check.yaml")
+    with pytest.raises(ValueError, match=r"thresholds has no value for sac$"):
+        load_check_config(tmp_path / "check.yaml")
+
+
+def _log_run(client, experiment_id: str, name: str, curve: list[tuple[int, float]], status: str) -> None:
+    run = client.create_run(experiment_id, run_name=name)
+    for frame, value in curve:
+        client.log_metric(run.info.run_id, "eval/episode_reward", value, step=frame)
+    client.set_terminated(run.info.run_id, status)
+
+
+def test_no_train_judges_the_newest_runs_in_the_store_and_passes_them(tmp_path: Path, capsys) -> None:
+    """The command's pass path: runs in <work>/mlflow.db (logged here through MLflow's client: a
+    learner that reached 200, the random policy at ~21) judged by --no-train against the shipped
+    config's rules, the constant actions computed for real; exit 0, passed, one CSV per run."""
+    import mlflow
+
+    config = {**CHECK, "agents": ["drqv2"], "seeds": [1], "agent_overrides": {}}
+    OmegaConf.save(OmegaConf.create(config), tmp_path / "check.yaml")
+    work = tmp_path / "work"
+    work.mkdir()
+    client = mlflow.MlflowClient(f"sqlite:///{work}/mlflow.db")
+    experiment = client.create_experiment("learn-check")
+    _log_run(client, experiment, "random-cartpole_swingup-s1", [(0, 20.0), (10000, 22.0)], "FINISHED")
+    # an older, failed run of the same cell is shadowed by the newest
+    _log_run(client, experiment, "drqv2-cartpole_swingup-s1", [(0, 25.0)], "FAILED")
+    _log_run(client, experiment, "drqv2-cartpole_swingup-s1", [(0, 25.0), (10000, 200.0)], "FINISHED")
+    main(["--config", str(tmp_path / "check.yaml"), "--work", str(work), "--no-train"])  # no SystemExit: 0
+    out = capsys.readouterr().out
+    assert "learning check passed (2 runs" in out
+    report = json.loads((work / "learn-check.json").read_text())
+    assert report["passed"] and report["failures"] == []
+    assert 70.0 < report["saturated_push_return"]["1"] < 80.0  # cartpole_swingup's +-1 push, as measured
+    assert [(r["agent"], r["status"], r["curve"][-1][1]) for r in report["runs"]] == [
+        ("random", "FINISHED", 22.0),
+        ("drqv2", "FINISHED", 200.0),
+    ]
+    with (work / "curves" / "drqv2-s1.csv").open() as f:
+        assert [(int(r["frame"]), float(r["eval_return"])) for r in csv.DictReader(f)] == [
+            (0, 25.0),
+            (10000, 200.0),
+        ]
 
 
 @pytest.mark.system
@@ -165,6 +208,7 @@ def test_the_command_runs_each_agent_and_the_random_policy_and_fails_below_thres
     }
     OmegaConf.save(OmegaConf.create(config), tmp_path / "check.yaml")
     tiny = [
+        *CHEAP_PIXELS,
         "task.num_train_frames=1000",
         "agent.loop.num_seed_frames=400",
         "agent.replay.batch_size=8",

@@ -283,9 +283,21 @@ def test_shiftnorm_rejects_bad_options_by_name(override, message):
         _shiftnorm(override)
 
 
-@pytest.mark.parametrize("override", ["agent.model.num_views=1", "agent.model.batchstats_ref_rate=1.0"])
-def test_shiftnorm_accepts_the_edges_of_its_ranges(override):
-    _shiftnorm(override)
+def test_shiftnorm_accepts_the_edges_of_its_ranges_and_each_takes_effect():
+    one_view, _ = _shiftnorm("agent.model.num_views=1")
+    h, _ = one_view.encode_views(torch.randint(0, 256, (4, *OBS)).float())
+    assert h.shape[:2] == (1, 4)  # one shifted view of each of the 4 observations
+    fit_on(one_view, [random_batch(OBS, ACTION_DIM, batch_size=8, seed=1)])
+    assert np.isfinite(one_view._last_logged["train/loss_total_eq10"])
+
+    # rate 1: E(.|X) is the latest batch's unshifted statistics, nothing of the earlier ones
+    replacing, _ = _shiftnorm("agent.model.batchstats_ref_rate=1.0")
+    reference = replacing.batchstats_reference
+    layers, channels = reference.mean.shape
+    for mean, var in [(1.0, 2.0), (5.0, 7.0)]:
+        reference.update([(torch.full((channels,), mean), torch.full((channels,), var))] * layers)
+    assert torch.equal(reference.mean, torch.full((layers, channels), 5.0))
+    assert torch.equal(reference.var, torch.full((layers, channels), 7.0))
 
 
 # --- what one update logs: the values users watch in MLflow ---------------------------------------
