@@ -24,7 +24,9 @@ train: install
 # thread; two workers of two threads oversubscribe 2 cores). --durations: the slowest tests, for
 # keeping CI under its 45 minutes.
 TEST_WORKERS ?= 2
-PYTEST = OMP_NUM_THREADS=$${OMP_NUM_THREADS:-1} $(BIN)/python -m pytest tests -n $(TEST_WORKERS) --dist loadfile
+# --no-loadscope-reorder: the files run in the order tests/conftest.py sorts them (the longest first),
+# not xdist's (most tests first), which left the longest file for last. -rs: each skip says why.
+PYTEST = OMP_NUM_THREADS=$${OMP_NUM_THREADS:-1} $(BIN)/python -m pytest tests -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder -rs
 test: install
 	$(BIN)/ruff check src tests
 	$(BIN)/ruff format --check src tests

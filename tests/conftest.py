@@ -70,3 +70,31 @@ def finished_tiny_run(tmp_path_factory):
     launch = tmp_path_factory.mktemp("launch")
     cfg, outcome, _ = tiny_run(launch, FINISHED_TINY)
     return cfg, outcome, launch
+
+
+# The longest files first (measured with --durations on 2 cores), so that under `make test` (xdist,
+# a file per worker) the last file to start is a short one; the rest keep pytest's order.
+LONGEST_FIRST = [
+    "test_resume_matrix.py",
+    "test_fast_modes.py",
+    "test_resume.py",
+    "test_eval_videos.py",
+    "test_gpu_check.py",
+    "test_train_e2e.py",
+    "test_pipeline.py",
+    "test_learning_check.py",
+    "test_mlflow_server.py",
+    "test_stream.py",
+    "test_sac.py",
+    "test_shiftnorm.py",
+    "test_ddpg.py",
+    "test_concurrent_eval.py",
+    "test_progress.py",
+    "test_bench.py",
+    "test_failures.py",
+]
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: in-file order kept
