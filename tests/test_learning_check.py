@@ -169,7 +169,7 @@ def test_no_train_judges_the_newest_runs_in_the_store_and_passes_them(tmp_path: 
     # an older, failed run of the same cell is shadowed by the newest
     _log_run(client, experiment, "drqv2-cartpole_swingup-s1", [(0, 25.0)], "FAILED")
     _log_run(client, experiment, "drqv2-cartpole_swingup-s1", [(0, 25.0), (10000, 200.0)], "FINISHED")
-    main(["--config", str(tmp_path / "check.yaml"), "--work", str(work), "--no-train"])  # no SystemExit: 0
+    main(["--config", str(tmp_path / "check.yaml"), "--work", str(work), "--no-train", "num_eval_episodes=1"])
     out = capsys.readouterr().out
     assert "learning check passed (2 runs" in out
     report = json.loads((work / "learn-check.json").read_text())
