@@ -1,10 +1,14 @@
 """Exact resume of DrQ-v2 through submitit's preemption sequence, and what a run prints.
 
 The helpers here are shared with test_resume_matrix.py, which stops ShiftNorm and SAC runs with
-SIGTERM and SIGKILL (DrQ-v2's update is a subset of ShiftNorm's). No test waits a fixed time: a
-signal is sent once the run has logged that its stop signals are handled (``wait_until_ready``),
-and a SIGKILL after a checkpoint freezes the run first (``freeze_then_kill``), so a fast machine
-cannot finish the run before the kill lands.
+SIGTERM and SIGKILL (DrQ-v2's update is a subset of ShiftNorm's). No test waits a fixed time. A
+stop signal goes once the run has said that its handlers are in place (``wait_until_ready``) and its
+first update is logged (``wait_for_updates``: a stop before updates begin ends the run at once,
+with nothing worth a checkpoint), polled every 50 ms: the first update is logged at frame ~500, and
+the checkpoint the test expects comes at the first episode end, frame 1000, so a tiny run would
+have to make 10,000 frames/s (it renders every env step; ~30x the fastest seen) to miss it. A
+SIGKILL after a checkpoint freezes the run first (``freeze_then_kill``), so nothing can finish
+between the check and the kill.
 """
 
 from __future__ import annotations
@@ -105,6 +109,24 @@ def wait_until_ready(root: Path, proc: subprocess.Popen, starts: int = 1, timeou
     raise AssertionError(f"no run under {root} said it handles stop signals")
 
 
+def wait_for_updates(
+    root: Path, proc: subprocess.Popen, after_frame: int = 0, timeout_s: float = 300
+) -> None:
+    """Until the run under ``root`` has logged train/critic_loss past ``after_frame`` (updates began)."""
+    client = mlflow.MlflowClient(f"sqlite:///{root}/mlflow.db")
+    deadline = time.time() + timeout_s
+    while time.time() < deadline:
+        experiment = client.get_experiment_by_name("shiftnorm")
+        runs = client.search_runs(experiment.experiment_id) if experiment else []
+        history = client.get_metric_history(runs[0].info.run_id, "train/critic_loss") if runs else []
+        if any(m.step > after_frame for m in history):
+            return
+        if proc.poll() is not None:
+            raise AssertionError(f"run ended early:\n{proc.stdout.read()}")
+        time.sleep(0.05)
+    raise AssertionError(f"no update logged past frame {after_frame} under {root}")
+
+
 def freeze_then_kill(proc: subprocess.Popen) -> None:
     """SIGKILL, after SIGSTOP: the run can do nothing more (finish, write) between the check that
     made the caller kill it and the kill."""
@@ -182,8 +204,7 @@ def test_submitit_preemption_checkpoints_requeues_and_continues_the_same_run(uni
     )
     pid = _submitit_task_pid(tmp_path / "submitit", proc)
     wait_until_ready(tmp_path, proc)
-    # at frame ~0: the checkpoint comes at the first episode end (frame 1000), after 600 frames of
-    # updates (the seed phase is 400), so there is learned state to carry over
+    wait_for_updates(tmp_path, proc)  # learned state to carry over; the checkpoint comes at frame 1000
     os.kill(pid, signal.SIGUSR2)
     out, _ = proc.communicate(timeout=900)
     assert proc.returncode == 0, out

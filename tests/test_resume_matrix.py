@@ -8,9 +8,9 @@ Every logged value must equal an uninterrupted run's: for ShiftNorm that needs m
 optimizer, the momentum networks, the BatchNorm buffers and Eq. 9's running reference restored; for
 SAC log alpha and its optimizer. (DrQ-v2's own case, through submitit's preemption, is in test_resume.py.)
 
-Neither stop races the run: SIGTERM goes as soon as the run says it handles stop signals (frame ~0;
-its checkpoint comes at the first episode end, frame 1000, after 600 frames of updates), and SIGKILL
-as soon as the frame-2000 checkpoint exists, with the run frozen first (SIGSTOP).
+Neither stop races the run (test_resume.py's helpers say why): SIGTERM goes once the run handles
+stop signals and has logged its first update (frame ~500; its checkpoint comes at the first episode
+end, frame 1000), and SIGKILL once the frame-2000 checkpoint exists, the run frozen first (SIGSTOP).
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ from tests.test_resume import (
     freeze_then_kill,
     metrics_by_step,
     wait_for,
+    wait_for_updates,
     wait_until_ready,
 )
 
@@ -71,6 +72,7 @@ def test_sigterm_then_sigkill_with_pruning_and_a_perf_change_resumes_exactly(age
     run_name = f"{agent}-cartpole_swingup-s1"
     first = _run(chain, agent)
     wait_until_ready(chain, first)
+    wait_for_updates(chain, first)
     first.send_signal(signal.SIGTERM)
     out, _ = first.communicate(timeout=300)
     assert first.returncode == 128 + signal.SIGTERM, out
