@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 import torch
 from torch import nn
+from torch.optim.optimizer import register_optimizer_step_pre_hook
 
 from shiftnorm.agents.drqv2 import DrQV2
 from shiftnorm.agents.sac import SAC
@@ -386,3 +387,66 @@ def test_ddpg_and_the_shift_refuse_what_they_cannot_do():
         DDPG(**_drqv2_kwargs())  # shift_pad=4
     with pytest.raises(ValueError, match="square images expected, got 8x6"):
         shift_by_pixels(torch.zeros(1, 3, 8, 6), torch.zeros(1, 2), pad=2)
+
+
+# --- soft updates of buffers, and gradients for every optimizer's parameters -------------------------
+def test_soft_update_averages_float_buffers_and_leaves_the_batch_count_alone():
+    """ShiftNorm's momentum nets carry BatchNorm: their running mean *and variance* follow the same
+    EMA as the weights (tau of the online value), and the integer ``num_batches_tracked`` is not
+    averaged (a lerp of integers is undefined; it stays the target's own count)."""
+    from shiftnorm.agents.online import soft_update
+
+    torch.manual_seed(10)
+    online, target = nn.BatchNorm2d(3), nn.BatchNorm2d(3)
+    with torch.no_grad():
+        online.weight.uniform_(0.5, 1.5)
+        online.bias.uniform_(-1, 1)
+        online.running_mean.copy_(torch.tensor([1.0, -2.0, 0.5]))
+        online.running_var.copy_(torch.tensor([4.0, 0.25, 9.0]))
+        target.running_mean.copy_(torch.tensor([0.0, 1.0, -1.0]))
+        target.running_var.copy_(torch.tensor([1.0, 2.0, 3.0]))
+    online.num_batches_tracked.fill_(7)
+    target.num_batches_tracked.fill_(3)
+    tau = 0.05
+    expected = {
+        "weight": 0.95 * 1.0 + tau * online.weight.detach(),  # a fresh BatchNorm's weight is 1, bias 0
+        "bias": tau * online.bias.detach(),
+        "running_mean": torch.tensor([0.95 * 0.0 + 0.05 * 1.0, 0.95 * 1.0 - 0.05 * 2.0, -0.95 + 0.025]),
+        "running_var": torch.tensor([0.95 + 0.2, 1.9 + 0.0125, 2.85 + 0.45]),
+    }
+    soft_update(target, online, tau)
+    state = target.state_dict()
+    for key, value in expected.items():
+        torch.testing.assert_close(state[key], value, rtol=1e-6, atol=1e-7, msg=key)
+    assert state["num_batches_tracked"].item() == 3 and state["num_batches_tracked"].dtype == torch.long
+
+
+def _ddpg():
+    from shiftnorm.agents.ddpg import DDPG
+
+    torch.manual_seed(0)
+    return DDPG(**{**_drqv2_kwargs(), "shift_pad": 0})
+
+
+@pytest.mark.parametrize("name", ["drqv2", "sac", "shiftnorm", "ddpg"])
+def test_every_optimizer_steps_with_a_gradient_for_each_of_its_parameters(name):
+    """The update calls ``zero_grad(set_to_none=True)``, and docs/testing.md counts ``set_to_none=False``
+    as an equivalent mutant. That holds only if every parameter an optimizer holds has a gradient when
+    it steps: Adam skips a ``None`` gradient but moves a zero one by its momentum."""
+    agent = {"drqv2": _drqv2, "sac": _sac, "ddpg": _ddpg}.get(name, lambda: _shiftnorm()[0])()
+    steps: list[tuple[int, list[str]]] = []
+    names = {id(p): n for n, p in agent.named_parameters()}
+
+    def check(opt, args, kwargs):
+        missing = [names.get(id(p), "?") for g in opt.param_groups for p in g["params"] if p.grad is None]
+        steps.append((id(opt), missing))
+
+    handle = register_optimizer_step_pre_hook(check)
+    try:
+        fit_on(agent, [_sac_batch(4), _sac_batch(6)])  # even steps: SAC's actor and targets update
+    finally:
+        handle.remove()
+    stepped = {opt_id for opt_id, _ in steps}
+    expected = {id(o.optimizer if hasattr(o, "optimizer") else o) for o in agent.optimizers()}
+    assert stepped == expected, "an optimizer never stepped"
+    assert all(not missing for _, missing in steps), [m for _, m in steps if m]
