@@ -66,7 +66,8 @@ def test_conv_encoder_is_drqv2s_stack(channels_last):
 
 
 def test_conv_output_size_is_the_stride_2_then_stride_1_arithmetic():
-    assert conv_output_size(84) == 35 and conv_output_size(21) == 4 and conv_output_size(84, num_layers=2) == 39
+    assert conv_output_size(84) == 35 and conv_output_size(21) == 4
+    assert conv_output_size(84, num_layers=2) == 39
 
 
 def test_batchnorm_encoder_train_mode_normalizes_each_relu_output_by_its_batch_and_reports_eq9_stats():
