@@ -181,8 +181,11 @@ def test_target_networks_follow_their_own_taus():
     agent = _agent()
     crit_t, enc_t = _params(agent.critic_target), _params(agent.encoder_target)
     fit_on(agent, [random_batch(SMALL_OBS, 2, frames=5004)])
-    for b, t, o in zip(crit_t, agent.critic_target.parameters(), agent.critic.parameters(), strict=True):
-        torch.testing.assert_close(t, 0.99 * b + 0.01 * o)
+    # SAC-AE: the Q heads at critic_tau 0.01, the fc + LayerNorm (critic.trunk) with the convs at 0.05
+    named = zip(crit_t, agent.critic_target.named_parameters(), agent.critic.parameters(), strict=True)
+    for b, (name, t), o in named:
+        tau = 0.05 if name.startswith("trunk.") else 0.01
+        torch.testing.assert_close(t, (1 - tau) * b + tau * o, msg=name)
     for b, t, o in zip(enc_t, agent.encoder_target.parameters(), agent.encoder.parameters(), strict=True):
         torch.testing.assert_close(t, 0.95 * b + 0.05 * o)
 

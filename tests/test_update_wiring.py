@@ -190,7 +190,16 @@ def test_sac_soft_updates_its_targets_only_every_critic_target_update_every_step
     with torch.no_grad():  # targets off their online nets, so a soft update moves them
         for p in [*a.critic_target.parameters(), *a.encoder_target.parameters()]:
             p.add_(0.5)
-    pairs = [(a.critic_target, a.critic, 0.01), (a.encoder_target, a.encoder, 0.05)]
+    # SAC-AE: the Q heads at critic_tau 0.01; its encoder (convs, fc and LayerNorm: encoder and
+    # critic.trunk here) at encoder_tau 0.05
+    pairs = [
+        (a.critic_target.q1, a.critic.q1, 0.01),
+        (a.critic_target.q2, a.critic.q2, 0.01),
+        (a.critic_target.trunk, a.critic.trunk, 0.05),
+        (a.encoder_target, a.encoder, 0.05),
+    ]
+    covered = sum(len(list(online.parameters())) for _, online, _ in pairs)
+    assert covered == len(list(a.critic.parameters())) + len(list(a.encoder.parameters()))
     old = [[p.detach().clone() for p in target.parameters()] for target, _, _ in pairs]
     fit_on(a, [_sac_batch(env_steps)])
     for (target, online, tau), olds in zip(pairs, old, strict=True):

@@ -27,8 +27,9 @@ model:
   lr: 1.0e-3  # SAC-AE critic_lr = actor_lr = encoder_lr, DrQ lr; Adam betas (0.9, 0.999) [DrQ-v2: 1e-4]
   feature_dim: 50  # SAC-AE encoder_feature_dim, DrQ feature_dim [= DrQ-v2]
   hidden_dim: 1024  # SAC-AE, DrQ: 2 hidden layers of 1024 in actor and Q heads [= DrQ-v2]
-  critic_target_tau: 0.01  # SAC-AE critic_tau, DrQ critic_tau [= DrQ-v2]
-  # SAC-AE encoder_tau; DrQ's code soft-updates the whole critic, encoder included, at 0.01
+  critic_target_tau: 0.01  # SAC-AE critic_tau: the target Q heads [= DrQ-v2]
+  # SAC-AE encoder_tau: the target convs and the fc + LayerNorm after them (critic.trunk here);
+  # DrQ's code soft-updates the whole critic, encoder included, at 0.01
   # [DrQ-v2: no target encoder, its target critic reads the online encoder]
   encoder_target_tau: 0.05
   critic_target_update_every_steps: 2  # SAC-AE critic_target_update_freq, DrQ [DrQ-v2: every update]

@@ -186,7 +186,11 @@ class SAC(OnlineAgent):
             }
 
         if batch.env_steps % self.critic_target_update_every_steps == 0:
-            soft_update(self.critic_target, self.critic, self.critic_target_tau)
+            # SAC-AE's split: the Q heads at critic_tau; its encoder, which holds the fc + LayerNorm
+            # that sit here in critic.trunk, at encoder_tau (pytorch_sac_ae sac_ae.py, update)
+            soft_update(self.critic_target.q1, self.critic.q1, self.critic_target_tau)
+            soft_update(self.critic_target.q2, self.critic.q2, self.critic_target_tau)
+            soft_update(self.critic_target.trunk, self.critic.trunk, self.encoder_target_tau)
             soft_update(self.encoder_target, self.encoder, self.encoder_target_tau)
 
         self.record(metrics, batch.frames)
