@@ -151,6 +151,34 @@ def test_batchnorm_encoder_cut_at_conv_1_gives_the_same_forward_and_conv_1s_inpu
     torch.testing.assert_close(obs.grad, ref_obs_grad, rtol=1e-5, atol=1e-9)
 
 
+def test_encoders_default_to_drqv2s_32_filters():
+    assert ConvEncoder(OBS).repr_dim == BatchNormConvEncoder(OBS).repr_dim == 32 * 4 * 4
+    assert all(n.num_features == 32 for n in BatchNormConvEncoder(OBS).norms)
+
+
+def test_eager_fp32_statistics_come_from_batchnorms_own_reduction(monkeypatch):
+    """In eager fp32 NCHW, BatchNorm and Eq. 9 share one reduction per layer (the learning check's
+    numerics depend on which path runs: shiftnorm.nets.batchnorm_stats)."""
+    import shiftnorm.nets.encoder as encoder_module
+
+    calls = []
+    shared = encoder_module.batch_norm_with_stats
+
+    def counting(*args, **kwargs):
+        calls.append(1)
+        return shared(*args, **kwargs)
+
+    monkeypatch.setattr(encoder_module, "batch_norm_with_stats", counting)
+    enc = BatchNormConvEncoder(OBS, num_filters=8)
+    enc(_obs(), with_stats=True)
+    assert len(calls) == 4
+    enc(_obs())  # no statistics asked for: BatchNorm alone
+    enc = enc.to(memory_format=torch.channels_last)
+    enc.channels_last = True
+    enc(_obs(), with_stats=True)  # eager channels-last keeps BatchNorm and the statistics apart
+    assert len(calls) == 4
+
+
 def test_encoders_refuse_non_square_observations():
     for cls in (ConvEncoder, BatchNormConvEncoder):
         with pytest.raises(ValueError, match="square observations expected, got 20x21"):

@@ -17,6 +17,8 @@ be decoded in failure messages.
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 import torch
@@ -370,7 +372,7 @@ def test_sample_values_match_reference_after_wraparound():
 
 def test_add_non_first_step_to_empty_storage_raises():
     storage = FrameRingStorage(10, FRAME_SHAPE, (ACTION_DIM,))
-    with pytest.raises(ValueError, match="first"):
+    with pytest.raises(ValueError, match=re.escape("must start an episode (first=True)")):
         storage.add(make_frame(0, 1, 0), np.ones(ACTION_DIM, np.float32), 1.0, 1.0, first=False)
     assert storage.num_added == 0 and len(storage) == 0
     storage.add(make_frame(0, 0, 0), np.zeros(ACTION_DIM, np.float32), 0.0, 1.0, first=True)
@@ -444,10 +446,16 @@ def test_bytes_per_step_is_about_one_frame():
 
 def test_add_rejects_mismatched_shapes():
     storage = FrameRingStorage(4, (3, 5, 5), (2,))
-    with pytest.raises(ValueError, match="do not match"):
+    with pytest.raises(
+        ValueError,
+        match=re.escape("frame (1, 5, 5) / action (2,) do not match the storage's (3, 5, 5) / (2,)"),
+    ):
         storage.add(np.zeros((1, 5, 5), np.uint8), np.zeros(2, np.float32), 0.0, 1.0, True)
-    with pytest.raises(ValueError, match="do not match"):
+    with pytest.raises(
+        ValueError, match=re.escape("frame (3, 5, 5) / action () do not match the storage's (3, 5, 5) / (2,)")
+    ):
         storage.add(np.zeros((3, 5, 5), np.uint8), np.float32(0.0), 0.0, 1.0, True)
+    assert storage.rewards.dtype == storage.discounts.dtype == storage.actions.dtype == np.float32
     assert storage.num_added == 0
 
 

@@ -132,6 +132,54 @@ def test_batch_norm_with_stats_can_leave_the_running_buffers_alone() -> None:
         torch.testing.assert_close(value, before[key], rtol=0, atol=0, msg=key)
 
 
+@pytest.mark.parametrize("used", ["mean", "var", "out"])
+@pytest.mark.parametrize(("dtype", "channels_last"), LAYOUTS)
+def test_batch_norm_with_stats_gradient_when_only_one_output_is_used(used, dtype, channels_last) -> None:
+    """Eq. 9 reaches the statistics of a layer without its output (the next layer's gradient may be
+    cut) and the critic its output without the statistics: each alone against float64."""
+    h = _post_relu(dtype, channels_last, seed=3)
+    norm = torch.nn.BatchNorm2d(8)
+    out, mean, var = batch_norm_with_stats(h, norm, track_running=False)
+    h64 = h.detach().double().requires_grad_(True)
+    n = h64.numel() // 8
+    mean64 = h64.mean(DIMS)
+    var64 = h64.var(DIMS, unbiased=True)
+    out64 = (h64 - mean64.view(1, -1, 1, 1)) / torch.sqrt(var64.view(1, -1, 1, 1) * (n - 1) / n + norm.eps)
+    # a weight per statistic, or per output element (a per-channel sum of BatchNorm's output is
+    # constant, so its gradient would be rounding noise)
+    w = (
+        torch.linspace(-1.0, 1.0, 8)
+        if used != "out"
+        else torch.randn(h.shape, generator=torch.Generator().manual_seed(4))
+    )
+    got, ref = {"mean": (mean, mean64), "var": (var, var64), "out": (out.float(), out64)}[used]
+    (got * w).sum().backward()
+    (ref * w.double()).sum().backward()
+    tol = dict(rtol=1e-4, atol=1e-6) if dtype == torch.float32 else dict(rtol=2e-2, atol=2e-2)
+    torch.testing.assert_close(h.grad.double(), h64.grad, **tol)
+
+
+def test_native_statistics_are_used_exactly_for_eager_fp32_nchw_on_cpu() -> None:
+    """BatchNorm's own CPU kernel accumulates in double only for fp32 NCHW; the rest takes the sums."""
+    from shiftnorm.nets.batchnorm_stats import native_stats_are_exact
+
+    h = torch.zeros(2, 3, 4, 4)
+    assert native_stats_are_exact(h)
+    assert not native_stats_are_exact(h.to(torch.bfloat16))
+    assert not native_stats_are_exact(torch.zeros(2, 3, 4, 4, dtype=torch.float64))
+    assert not native_stats_are_exact(h.contiguous(memory_format=torch.channels_last))
+    assert not native_stats_are_exact(torch.zeros(2, 3, 4, 4, device="meta"))
+
+
+def test_batch_norm_with_stats_refuses_running_statistics_or_a_cumulative_momentum() -> None:
+    msg = "batch_norm_with_stats: a BatchNorm in train mode with a fixed momentum expected"
+    h = _post_relu(torch.float32, False)
+    with pytest.raises(ValueError, match=msg):
+        batch_norm_with_stats(h, torch.nn.BatchNorm2d(8).eval())
+    with pytest.raises(ValueError, match=msg):
+        batch_norm_with_stats(h, torch.nn.BatchNorm2d(8, momentum=None))
+
+
 def _previous_forward(self, obs, with_stats=False, track_running=True):
     """BatchNormConvEncoder.forward as it was before the speed-ups: torch's mean and (one-pass) var
     of each BatchNorm input in fp32, then the BatchNorm module itself."""
