@@ -192,7 +192,7 @@ def test_one_cell_writes_its_stage_outputs_and_the_report_reads_them(tmp_path, m
 
     # the same files from the MLflow store alone (how cluster grids trained with -m reach the report)
     written = {f: (folder / f).read_text() for f in ("metrics.json", "eval.csv", "shift.csv")}
-    exported, absent = export_from_mlflow(
+    exported, absent, _ = export_from_mlflow(
         params, f"sqlite:///{tmp_path}/mlflow.db", "shiftnorm-tiny", tmp_path / "exported"
     )
     assert exported == ["shiftnorm-cartpole_swingup-s3"] and absent == []

@@ -250,6 +250,7 @@ def log_eval_run(
         "task": cfg.task.name,
         "seed": str(result["seed"]),
         "weights": "last_eval" if args.last_eval else "checkpoint",
+        "run_kind": "eval",  # not a training run of the cell (shiftnorm.pipeline.run_selection)
         "mlflow.runName": f"eval-{cfg.agent.name}-{cfg.task.name}-s{result['seed']}",
     }
     run_id = client.create_run(experiment_id, tags=tags).info.run_id

@@ -33,6 +33,7 @@ from omegaconf.errors import OmegaConfBaseException
 from shiftnorm.config.compose import compose_config
 from shiftnorm.pipeline import grid
 from shiftnorm.pipeline.grid import PROFILE_KEYS, RESULTS_DIR, ProfileError, run_folder, run_name
+from shiftnorm.pipeline.run_selection import training_run_of_cell
 from shiftnorm.runtime.tracking import flatten, resolve_tracking_uri
 from shiftnorm.runtime.videos import VIDEO_DIR, newest_video, video_frame
 
@@ -159,12 +160,14 @@ def export_final_video(client: Any, run_id: str, folder: Path) -> int | None:
 
 def export_from_mlflow(
     params_path: Path, tracking_uri: str, experiment: str, results_root: Path
-) -> tuple[list[str], list[str]]:
-    """Write the results folder of every grid cell from the newest matching MLflow run.
+) -> tuple[list[str], list[str], list[str]]:
+    """Write the results folder of every grid cell from its training run in MLflow.
 
     For grids trained outside DVC (``shiftnorm-train -m`` on a cluster): runs are matched by their
-    agent, task and seed tags. Returns (exported, not found); cells with no run are left absent, so
-    the report lists them as missing.
+    agent, task and seed tags, and the training run among them is chosen by
+    ``shiftnorm.pipeline.run_selection`` (never an evaluation run; a FINISHED run over a newer partial
+    relaunch). Returns (exported, not found, runs passed over with the reason); cells with no
+    training run are left absent, so the report lists them as missing.
     """
     from mlflow.tracking import MlflowClient
 
@@ -173,19 +176,16 @@ def export_from_mlflow(
     found = client.get_experiment_by_name(experiment)
     if found is None:
         raise PipelineError(f"--experiment {experiment!r}: no such experiment in {tracking_uri}")
-    exported, absent = [], []
+    exported, absent, skipped = [], [], []
     for agent in profile["agents"]:
         for task in profile["tasks"]:
             for seed in profile["seeds"]:
                 name = run_name(agent, task, seed)
-                query = f"tags.agent = '{agent}' and tags.task = '{task}' and tags.seed = '{seed}'"
-                runs = client.search_runs(
-                    [found.experiment_id], query, order_by=["attributes.start_time DESC"], max_results=1
-                )
-                if not runs:
+                run, passed_over = training_run_of_cell(client, found.experiment_id, agent, task, seed)
+                skipped += [f"{name}: {line}" for line in passed_over]
+                if run is None:
                     absent.append(name)
                     continue
-                run = runs[0]
                 folder = run_folder(results_root, profile["name"], agent, task, seed)
                 folder.mkdir(parents=True, exist_ok=True)
                 params = run.data.params
@@ -204,7 +204,7 @@ def export_from_mlflow(
                 }
                 export_run(client, run.info.run_id, folder, summary)
                 exported.append(name)
-    return exported, absent
+    return exported, absent, skipped
 
 
 def _series(client: Any, run_id: str, key: str) -> list[tuple[int, float]]:
@@ -295,9 +295,11 @@ def main(argv: list[str] | None = None) -> None:
             print(f"wrote {args.out}")
             return
         if args.command == "export":
-            done, absent = export_from_mlflow(
+            done, absent, skipped = export_from_mlflow(
                 args.params, args.tracking_uri, args.experiment, Path(RESULTS_DIR)
             )
+            for line in skipped:
+                print(f"skipped {line}")
             print(
                 f"exported {len(done)} runs to {RESULTS_DIR}/; no run for {len(absent)}: {' '.join(absent)}"
             )

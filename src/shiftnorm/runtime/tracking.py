@@ -114,6 +114,7 @@ def make_logger(cfg: DictConfig, launch_dir: Path, run_id: str | None = None) ->
         "agent": cfg.agent.name,
         "task": cfg.task.name,
         "seed": str(cfg.seed),
+        "run_kind": "train",  # shiftnorm-eval's runs carry the same three tags: run_selection.py
         "git_commit": git_commit(Path(__file__).parent),
     }
     return MLFlowLogger(
