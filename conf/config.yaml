@@ -22,3 +22,6 @@ hydra:
     subdir: ${run_name}
   job:
     chdir: false
+  callbacks:  # a sweep goes on past a failing cell and ends with a summary (src/shiftnorm/runtime/sweep_summary.py)
+    sweep_summary:
+      _target_: shiftnorm.runtime.sweep_summary.SweepSummary

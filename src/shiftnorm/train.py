@@ -46,6 +46,7 @@ from shiftnorm.runtime.checkpoints import (
 )
 from shiftnorm.runtime.progress import FrameProgressBar, quiet_library_output, summary_line
 from shiftnorm.runtime.stop_signals import ReclaimSignals, StopOnSignal
+from shiftnorm.runtime.sweep_summary import BadInput, in_multirun, run_cell
 from shiftnorm.runtime.tracking import (
     check_tracking_server,
     flatten,
@@ -335,7 +336,7 @@ def _fit(
 
 def _fail(message: str) -> None:
     print(f"shiftnorm-train: {message}", file=sys.stderr)
-    sys.exit(2)
+    raise BadInput(message)
 
 
 def run(cfg: DictConfig, launch_dir: Path) -> Outcome:
@@ -345,7 +346,7 @@ def run(cfg: DictConfig, launch_dir: Path) -> Outcome:
     except ConfigError as exc:
         for line in exc.errors:
             print(f"shiftnorm-train: invalid config: {line}", file=sys.stderr)
-        sys.exit(2)
+        raise BadInput("invalid config: " + "; ".join(exc.errors)) from None
     try:
         resume_from = resolve_resume(cfg.resume, launch_dir / cfg.checkpoint.dir)
         if resume_from is not None:
@@ -364,12 +365,15 @@ register_schema()  # conf/config.yaml's first default, read when Hydra composes
 
 
 @hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")
-def train_from_hydra(cfg: DictConfig) -> None:
+def train_from_hydra(cfg: DictConfig) -> dict[str, Any] | None:
     quiet_library_output()
     torch.set_float32_matmul_precision("high")
+    if in_multirun():  # the sweep goes on past a failing cell: runtime/sweep_summary.py
+        return run_cell(lambda: run(cfg, Path.cwd()))
     outcome = run(cfg, Path.cwd())
     if outcome.exit_code:
         sys.exit(outcome.exit_code)
+    return None
 
 
 def main() -> None:
