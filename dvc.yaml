@@ -26,6 +26,7 @@ stages:
       - src/shiftnorm/pipeline/__init__.py
       - src/shiftnorm/pipeline/cli.py
       - src/shiftnorm/pipeline/grid.py
+      - src/shiftnorm/pipeline/run_selection.py
       - src/shiftnorm/replay
       - src/shiftnorm/runtime
       - src/shiftnorm/train.py

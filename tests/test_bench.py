@@ -99,7 +99,8 @@ def test_projection_is_labelled_and_follows_from_the_measured_figures(report):
     proj = report["projection"]
     assert proj["kind"].startswith("PROJECTION") and proj["seeds"] == 5 and len(proj["tasks"]) == 9
     assert proj["frames_per_agent"] == 5 * (4 * 1_000_000 + 5 * 3_000_000)  # 380M frames for 4 agents
-    assert proj["eval_frames_per_train_frame"] == pytest.approx(10 * 1000 / 20000)
+    # 10 episodes of 1000 frames every 20000 env steps (F.1) of cartpole's action repeat 2
+    assert proj["eval_frames_per_train_frame"] == pytest.approx(10 * 1000 / (20000 * 2))
     assert set(proj["agents_not_measured"]) == {"shiftnorm", "sac", "ddpg"}
     e2e = {r["mode"]: r["frames_per_s"] for r in report["e2e"]["rows"]}
     env_fps = report["env"]["rows"][0]["env_frames_per_s"]

@@ -48,6 +48,20 @@ def one_of(values: Sequence[Any], text: str | None = None) -> Allowed:
 
 
 POSITIVE_INT = Allowed(lambda v: v > 0, "an integer > 0")
+
+# A count of env (agent) steps as frames: ${steps_to_frames:STEPS,${task.action_repeat}}
+STEPS_TO_FRAMES = "steps_to_frames"
+EVAL_EVERY_STEPS_F1 = 20_000  # F.1: "evaluated with the same periodicity of 20000 environment steps"
+
+
+def register_resolvers() -> None:
+    """The resolvers the composed config uses (idempotent); called where configs are composed."""
+    from omegaconf import OmegaConf
+
+    if not OmegaConf.has_resolver(STEPS_TO_FRAMES):
+        OmegaConf.register_new_resolver(STEPS_TO_FRAMES, lambda steps, repeat: int(steps) * int(repeat))
+
+
 NON_NEGATIVE_INT = Allowed(lambda v: v >= 0, "an integer >= 0")
 POSITIVE = Allowed(lambda v: v > 0, "a number > 0")
 NON_NEGATIVE = Allowed(lambda v: v >= 0, "a number >= 0")
@@ -181,9 +195,13 @@ class TrainConfig:
     # never: always start a new run; or the path of a run's checkpoint folder or of one .ckpt file.
     resume: str = setting("auto", Allowed(bool, "'auto', 'never' or a checkpoint path"))
     env: EnvConfig = setting(EnvConfig)
-    # Evaluation: F.1 says "every 20000 environment steps"; we read it as env frames (DrQ-v2 evaluates
-    # every 10000 frames), so curves share DrQ-v2's frame axis. Ambiguous in the paper: override freely.
-    eval_every_frames: int = setting(20_000, NON_NEGATIVE_INT)  # 0: no evaluation
+    # Evaluation: F.1 "every 20000 environment steps". The paper's "environment steps" are agent steps
+    # ("we also use environment steps to measure sample complexity ... with action repeat of 2"; Table
+    # 2's "100k/500k steps", read the same way by the report), so 20000 x action_repeat frames: 40000
+    # at action repeat 2, 80000 for hopper_hop's 4 (DrQ-v2 evaluates every 10000 frames).
+    eval_every_frames: int = setting(  # 0: no evaluation
+        f"${{{STEPS_TO_FRAMES}:{EVAL_EVERY_STEPS_F1},${{task.action_repeat}}}}", NON_NEGATIVE_INT
+    )
     num_eval_episodes: int = setting(10, POSITIVE_INT)  # F.1
     video: VideoConfig = setting(VideoConfig)
     log_every_frames: int = setting(2000, POSITIVE_INT)  # train/* metrics are averaged over this many frames
@@ -251,4 +269,5 @@ def register() -> None:
     from hydra.core.config_store import ConfigStore
     from omegaconf import OmegaConf
 
+    register_resolvers()
     ConfigStore.instance().store(name=SCHEMA_CONFIG_NAME, node=OmegaConf.create(defaults()))

@@ -170,6 +170,8 @@ def table2_markdown(table: Table2) -> str:
         "repeat frames, so 500k steps at action repeat 2 = 1M frames). The paper's Table 2 says",
         '"100K/500K steps"; its DrQ-v2 numbers match DrQ-v2\'s published curves at about 2x the frames,',
         "so the paper's numbers are printed beside, and compared against, the **steps** tables only.",
+        'The training runs read F.1\'s "every 20000 environment steps" in the same unit: an evaluation',
+        "every 20000 steps (40000 frames at action repeat 2) unless a run's `eval_every_frames` differs.",
         "`*`: the value is the last evaluation before the budget (at most one eval interval earlier, and",
         "the run reached the budget); without `*` it is the evaluation at exactly the budget. A missing",
         "cell says why; nothing is filled in or extrapolated.",
