@@ -106,7 +106,7 @@ def test_projection_is_labelled_and_follows_from_the_measured_figures(report):
     env_fps = report["env"]["rows"][0]["env_frames_per_s"]
     for row in proj["rows"]:
         assert row["train_hours"] == pytest.approx(proj["frames_per_agent"] / e2e[row["mode"]] / 3600)
-        assert row["eval_hours"] == pytest.approx(0.5 * proj["frames_per_agent"] / env_fps / 3600)
+        assert row["eval_hours"] == pytest.approx(0.25 * proj["frames_per_agent"] / env_fps / 3600)
 
 
 def test_a_failing_mode_is_reported_and_the_others_still_run(monkeypatch):
