@@ -110,3 +110,8 @@ def test_views_equal_the_shift_of_repeated_images_bit_for_bit():
     (out_a, mu_a, rho_a), (out_b, mu_b, rho_b) = results
     assert out_b.shape == (15, 9, 20, 20)
     assert torch.equal(out_a, out_b) and torch.equal(mu_a, mu_b) and torch.equal(rho_a, rho_b)
+
+
+def test_views_refuse_non_square_images_by_their_size():
+    with pytest.raises(ValueError, match="square images expected, got 8x6"):
+        LearnableShift(pad=2).views(torch.zeros(2, 3, 8, 6), k=2)

@@ -430,7 +430,8 @@ def test_sampling_without_any_complete_transition_raises():
         storage.add(frame, action, reward, discount, first)
     sampler = NStepSampler(nstep=3, discount=0.99, frame_stack=3, max_rounds=4)
     assert not sampler.valid(storage, np.arange(storage.num_added)).any()
-    with pytest.raises(ValueError, match="could not find enough valid transitions"):
+    msg = "could not find enough valid transitions in the replay (is an episode long enough?)"
+    with pytest.raises(ValueError, match=re.escape(msg)):
         sampler.sample(storage, 8, np.random.default_rng(0))
 
 
