@@ -33,7 +33,7 @@ test: install
 	$(PYTEST) --durations=25
 
 # The inner loop: the unit and value tests, none of the tests marked `system` (they train, start a
-# CLI process or a server, or install); a few minutes on 2 cores.
+# CLI process or a server, install, or run torch.compile); under 3 minutes on 2 cores.
 test-fast: install
 	$(PYTEST) -m "not system and not learning" --durations=10
 

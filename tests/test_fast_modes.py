@@ -122,7 +122,12 @@ def reference():
     return {name: _one_update(name, "32-true", False) for name in LOSSES}
 
 
-@pytest.mark.parametrize("mode", list(MODES))
+# torch.compile runs inductor's C++ compiler (~20-35 s a case here): a system test, out of make test-fast
+COMPILED = pytest.mark.system
+MODE_PARAMS = [pytest.param(m, marks=COMPILED) if MODES[m][2] else m for m in MODES]
+
+
+@pytest.mark.parametrize("mode", MODE_PARAMS)
 @pytest.mark.parametrize("agent_name", list(LOSSES))
 def test_fast_mode_matches_fp32_losses_and_gradients(agent_name, mode, reference):
     precision, channels_last, compile = MODES[mode]
