@@ -1,8 +1,8 @@
 # walker_run: challenging (Table 1)
 name: walker_run
 action_repeat: 2  # Table 3
-# one env (agent) step = action_repeat frames; the paper's "environment steps" are these steps
-# (F.1's evaluation every 20000, Table 2's 100k/500k): eval_every_frames = 20000 x action_repeat
+# one env (agent) step = action_repeat frames: the paper's "environment steps" (eval cadence:
+# eval_every_frames in src/shiftnorm/config/keys.py)
 camera_id: 0
 num_train_frames: 3000000  # Table 1/3: 3M frames for challenging tasks
 # Table 3: linear(1.0, 0.1, 500000); the duration counts env steps, as in DrQ-v2's schedule.
