@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 ARGS ?=
 
-.PHONY: install train test test-fast lint format bench params repro report docker-smoke learn-check video-ui-check mutation clean
+.PHONY: install train test test-fast lint format bench params repro report docker-smoke cluster-smoke learn-check video-ui-check mutation clean
 
 $(BIN)/shiftnorm-train: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -63,6 +63,12 @@ report: install
 # Build the Docker image and train in it as the non-root user (exit 77: no Docker daemon here). ARGS: extra Hydra overrides
 docker-smoke:
 	bash scripts/docker_smoke.sh $(ARGS)
+
+# The grid's whole path on real engines: a single-node Slurm and a PostgreSQL-backed MLflow server
+# (apt-installed where missing; needs root), the cluster_smoke grid through hydra/launcher=slurm with one
+# job preempted by Slurm, export, DVC report (docs/cluster.md; ~5 min on 2 cores; exit 77: cannot run here)
+cluster-smoke: install
+	bash scripts/cluster/smoke.sh
 
 # Does it learn? DrQ-v2 and ShiftNorm x 2 seeds and the random policy on cartpole_swingup, checked
 # against conf/learn_check.yaml's thresholds (~1.5 h on 2 quiet CPU cores; docs/learning-check.md).

@@ -25,3 +25,5 @@ hydra:
   callbacks:  # a sweep goes on past a failing cell and ends with a summary (src/shiftnorm/runtime/sweep_summary.py)
     sweep_summary:
       _target_: shiftnorm.runtime.sweep_summary.SweepSummary
+    sweep_preflight:  # before anything is submitted: Slurm, its partition, the tracking server (one line, exit 2)
+      _target_: shiftnorm.runtime.sweep_preflight.SweepPreflight

@@ -12,6 +12,7 @@ and the replay, which ``state_dict``/``load_state_dict`` save and restore for an
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -28,6 +29,8 @@ from shiftnorm.replay.archive import ReplayArchive
 from shiftnorm.replay.sampler import NStepSampler
 from shiftnorm.replay.storage import FrameRingStorage
 from shiftnorm.runtime.videos import EvalVideos
+
+log = logging.getLogger("shiftnorm")
 
 MAX_STOP_WAIT_FRAMES = 1000  # one DMC episode: a stop waits at most this long for an episode end
 
@@ -200,7 +203,12 @@ class OnlineStream(IterableDataset):
                 self._collect_eval(self.eval_worker.poll())
             if self.stop.is_set():
                 self._finish_evals()  # a checkpoint needs the eval env at rest
-                stop_seen_frames = self.frames if stop_seen_frames is None else stop_seen_frames
+                if stop_seen_frames is None:
+                    stop_seen_frames = self.frames
+                    seeding = block_start_frames < self.num_seed_frames
+                    log.info("stop seen at frame %d: %s", self.frames,
+                             "stopping now, before any update (nothing to checkpoint)" if seeding
+                             else "going on to the episode end")  # fmt: skip
                 # before updates start there is nothing worth a checkpoint; and never wait past an episode
                 waited = self.frames - stop_seen_frames
                 if block_start_frames < self.num_seed_frames or waited > MAX_STOP_WAIT_FRAMES:

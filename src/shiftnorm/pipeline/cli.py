@@ -22,6 +22,7 @@ import csv
 import json
 import logging
 import os
+import shlex
 import sys
 from pathlib import Path
 from typing import Any
@@ -101,6 +102,21 @@ SHIFT_SETTINGS = {
     "num_seed_frames": ("agent.loop.num_seed_frames", int),
     "update_every_steps": ("agent.loop.update_every_steps", int),
 }
+
+
+def grid_overrides(profile: dict[str, Any]) -> list[str]:
+    """The profile's grid as ``shiftnorm-train -m`` overrides: its agents, tasks and seeds as sweeps,
+    then every value of its ``train`` block. A cluster grid launched with these trains exactly the
+    cells that ``dvc repro`` would, so their export is the same stage outputs (docs/cluster.md)."""
+    sweeps = [f"{key}={','.join(str(v) for v in profile[many])}"
+              for key, many in (("agent", "agents"), ("task", "tasks"), ("seed", "seeds"))]  # fmt: skip
+    values = []
+    for key, value in flatten(profile["train"]).items():
+        if isinstance(value, (list, dict)) or value is None:
+            raise PipelineError(f"profile.train.{key}: {value!r} cannot be one override (scalars only)")
+        text = str(value).lower() if isinstance(value, bool) else str(value)
+        values.append(f"{key}={text}")
+    return sweeps + values
 
 
 def shift_settings(flat: dict[str, Any]) -> dict[str, Any]:
@@ -282,6 +298,10 @@ def main(argv: list[str] | None = None) -> None:
     p_export.add_argument("--tracking-uri", required=True, help="e.g. http://tracking-host:5000")
     p_export.add_argument("--experiment", default="shiftnorm", help="MLflow experiment of the runs")
     p_export.add_argument("--params", type=Path, default=Path("params.yaml"))
+    p_over = sub.add_parser(
+        "overrides", help="print the profile's grid as shiftnorm-train -m overrides (cluster grids)"
+    )
+    p_over.add_argument("--params", type=Path, default=Path("params.yaml"))
     p_params = sub.add_parser(
         "params", help="write params.yaml from conf/pipeline.yaml (profile=NAME to switch)"
     )
@@ -293,6 +313,9 @@ def main(argv: list[str] | None = None) -> None:
         if args.command == "params":
             write_params(args.out, args.overrides)
             print(f"wrote {args.out}")
+            return
+        if args.command == "overrides":
+            print(" ".join(shlex.quote(o) for o in grid_overrides(load_profile(args.params))))
             return
         if args.command == "export":
             done, absent, skipped = export_from_mlflow(

@@ -3,7 +3,9 @@
 SIGTERM and SIGINT (Slurm's time limit, Ctrl-C, ``docker stop``) and the preemption signal of a
 submitit job (``SUBMITIT_PREEMPT_SIGNAL``, USR2 by default; ``--signal=USR2@300`` in conf/hydra/
 launcher/slurm.yaml) all ask for the same thing: a checkpoint at the next episode end, then the run is
-KILLED, which ``resume=auto`` continues. A second signal stops at once.
+KILLED, which ``resume=auto`` continues. The same signal a second time stops at once (Ctrl-C twice).
+A preemption notice may be two signals, SIGTERM and USR2 in either order (Slurm with
+``preempt_send_user_signal``; submitit's own preemption test sends both): together they are one stop.
 
 The preemption signal was submitit's before it was ours: its handler requeues the job and exits. We
 hand the signal back to that handler only after the checkpoint is written and the MLflow run is
@@ -36,6 +38,7 @@ class StopOnSignal:
     def __init__(self, stop: threading.Event) -> None:
         self.stop = stop
         self.signum: int | None = None
+        self.received: set[int] = set()
         self.preempt = preemption_signal()
         self._previous: dict[int, Any] = {}
 
@@ -51,9 +54,12 @@ class StopOnSignal:
         return [signal.Signals(sig).name for sig in self._previous]
 
     def _handle(self, signum: int, frame: Any) -> None:
-        if self.stop.is_set():
-            raise KeyboardInterrupt  # second signal: stop now
-        self.signum = signum
+        if signum in self.received:
+            raise KeyboardInterrupt  # the same signal again: stop now
+        self.received.add(signum)
+        if self.signum is not None and signum != self.preempt:
+            return  # e.g. SIGTERM after the preemption signal: the stop under way is already the right one
+        self.signum = signum  # the preemption signal, first or after SIGTERM: the stop ends in a requeue
         self.stop.set()
         log.warning(
             "received %s: checkpointing at the next episode end, then stopping", signal.Signals(signum).name
