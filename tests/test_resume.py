@@ -216,5 +216,7 @@ def test_submitit_preemption_checkpoints_requeues_and_continues_the_same_run(uni
     ref_run, ref = uninterrupted
     assert run.info.status == "FINISHED"
     assert_same_metrics(series, ref)
-    (run_dir,) = (tmp_path / "checkpoints" / RUN).iterdir()
+    # a sweep cell's name carries a hash of its other overrides (tests/test_sweep_identity.py)
+    (cell_dir,) = (tmp_path / "checkpoints").glob(f"{RUN}-*")
+    (run_dir,) = cell_dir.iterdir()
     assert (run_dir / "STATUS").read_text().startswith("FINISHED")

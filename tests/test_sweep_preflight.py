@@ -30,7 +30,8 @@ def sweep(cwd: Path, *overrides: str, env: dict[str, str] | None = None) -> subp
 
 def test_slurm_unreachable_is_one_line_before_anything_is_submitted(tmp_path):
     # a configuration file that does not exist: no controller can be found, as on a machine without one
-    done = sweep(tmp_path, "hydra/launcher=slurm", "seed=1,2", env={"SLURM_CONF": str(tmp_path / "none.conf")})
+    no_conf = {"SLURM_CONF": str(tmp_path / "none.conf")}
+    done = sweep(tmp_path, "hydra/launcher=slurm", "seed=1,2", env=no_conf)
     assert done.returncode == 2, done.stderr[-2000:]
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("shiftnorm-train: Slurm is not reachable: "), lines
@@ -42,5 +43,6 @@ def test_an_unreachable_tracking_server_stops_the_sweep_before_its_first_cell(tm
     assert done.returncode == 2, done.stderr[-2000:]
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1, lines
-    assert lines[0].startswith("shiftnorm-train: MLflow tracking server http://127.0.0.1:9 is unreachable"), lines
+    expected = "shiftnorm-train: MLflow tracking server http://127.0.0.1:9 is unreachable"
+    assert lines[0].startswith(expected), lines
     assert list(tmp_path.iterdir()) == []

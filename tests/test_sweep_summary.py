@@ -47,6 +47,10 @@ def test_a_local_sweep_goes_on_past_a_bad_cell_and_ends_with_a_summary(tmp_path:
     client = mlflow.MlflowClient(f"sqlite:///{tmp_path}/mlflow.db")
     (run,) = client.search_runs(client.get_experiment_by_name("shiftnorm").experiment_id)
     assert run.info.status == "FINISHED" and run.data.params["agent.model.lr"] == "0.0001"
+    # its own name (tests/test_sweep_identity.py) and the overrides as given, as a tag
+    assert run.data.tags["mlflow.runName"].startswith("drqv2-cartpole_swingup-s1-")
+    assert "agent.model.lr=0.0001" in run.data.tags["overrides"].split()
+    assert len({p.name for p in (tmp_path / "sweep").iterdir() if p.is_dir()}) == 2  # a log folder each
 
 
 class _Outcome:

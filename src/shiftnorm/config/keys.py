@@ -54,12 +54,50 @@ STEPS_TO_FRAMES = "steps_to_frames"
 EVAL_EVERY_STEPS_F1 = 20_000  # F.1: "evaluated with the same periodicity of 20000 environment steps"
 
 
+# A run's name: ${cell_name:${agent.name},${task.name},${seed}}
+CELL_NAME = "cell_name"
+# Overrides that do not change what a cell trains, so not part of its name: where it logs and resumes.
+NOT_IDENTITY = ("agent", "task", "seed", "run_name", "run_dir", "resume", "checkpoint.dir", "mlflow.")
+
+
+def sweep_cell_overrides() -> list[str]:
+    """In a Hydra multirun: this cell's command-line overrides that change what it trains, sorted."""
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    if not HydraConfig.initialized() or HydraConfig.get().mode != RunMode.MULTIRUN:
+        return []
+    out = []
+    for item in HydraConfig.get().overrides.task:
+        key = item.split("=", 1)[0].lstrip("+~")
+        if not any(key == k or (k.endswith(".") and key.startswith(k)) for k in NOT_IDENTITY):
+            out.append(item)
+    return sorted(out)
+
+
+def cell_name(agent: str, task: str, seed: int) -> str:
+    """``<agent>-<task>-s<seed>``; in a sweep whose cells also set other keys (``-m agent.model.aug_lr=
+    1e-6,2e-6``), a short hash of those overrides is appended, so that no two cells share a name, a
+    checkpoint folder or a log folder, and ``resume=auto`` never continues a sibling. The same command
+    relaunched gives the same names, so it resumes each cell. The run's ``overrides`` tag lists them."""
+    import hashlib
+    import json
+
+    name = f"{agent}-{task}-s{seed}"
+    extra = sweep_cell_overrides()
+    if extra:
+        name += "-" + hashlib.sha1(json.dumps(extra).encode()).hexdigest()[:8]
+    return name
+
+
 def register_resolvers() -> None:
     """The resolvers the composed config uses (idempotent); called where configs are composed."""
     from omegaconf import OmegaConf
 
     if not OmegaConf.has_resolver(STEPS_TO_FRAMES):
         OmegaConf.register_new_resolver(STEPS_TO_FRAMES, lambda steps, repeat: int(steps) * int(repeat))
+    if not OmegaConf.has_resolver(CELL_NAME):
+        OmegaConf.register_new_resolver(CELL_NAME, cell_name)
 
 
 NON_NEGATIVE_INT = Allowed(lambda v: v >= 0, "an integer >= 0")
@@ -189,7 +227,7 @@ class TrainConfig:
     frames, ``*_steps`` are env (agent) steps, and one env step = ``task.action_repeat`` frames."""
 
     seed: int = setting(1, NON_NEGATIVE_INT)
-    run_name: str = "${agent.name}-${task.name}-s${seed}"
+    run_name: str = "${cell_name:${agent.name},${task.name},${seed}}"  # + a hash of a sweep's other overrides
     run_dir: str = "runs/${run_name}/${now:%Y%m%d-%H%M%S}"  # logs and the composed config of this invocation
     # auto: continue the newest unfinished run of this run_name from checkpoint.dir, if any;
     # never: always start a new run; or the path of a run's checkpoint folder or of one .ckpt file.

@@ -128,6 +128,13 @@ def newest_run(uri: str, run_name: str, experiment: str | None = None) -> Any:
     return runs[0] if runs else None
 
 
+def command_line_overrides() -> list[str]:
+    """This run's (or this sweep cell's) command-line overrides, as Hydra recorded them."""
+    from hydra.core.hydra_config import HydraConfig
+
+    return list(HydraConfig.get().overrides.task) if HydraConfig.initialized() else []
+
+
 def make_logger(cfg: DictConfig, launch_dir: Path, run_id: str | None = None) -> MLFlowLogger:
     """A logger on a new run, or on the existing ``run_id`` when resuming."""
     uri = resolve_tracking_uri(cfg.mlflow.tracking_uri, launch_dir)
@@ -142,6 +149,9 @@ def make_logger(cfg: DictConfig, launch_dir: Path, run_id: str | None = None) ->
         "run_kind": "train",  # shiftnorm-eval's runs carry the same three tags: run_selection.py
         "git_commit": git_commit(Path(__file__).parent),
     }
+    overrides = command_line_overrides()
+    if overrides:  # what the user gave, as given (the run's params hold the resolved values)
+        tags["overrides"] = " ".join(overrides)[:5000]
     return MLFlowLogger(
         experiment_name=cfg.mlflow.experiment_name,
         run_name=cfg.run_name,
