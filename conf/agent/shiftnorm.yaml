@@ -13,6 +13,10 @@ model:
   # policy and Q-function networks); adam moves each of mu, sigma by at most ~aug_lr px per update.
   # The step is on rho (sigma = softplus(rho)): sigma's is sigmoid(rho)^2 ~ 0.85x line 25's at sigma_0
   aug_optimizer: sgd
+  # choice: the unit mu and sigma live in (the paper does not say), so how far one step moves them:
+  # pixels, or normalized = grid_sample's coordinates, where DrQ-v2 adds its shift (1 unit = 46 px at
+  # 84 + 2*4). Logged aug/* values are pixels either way. README's choices table; docs/shift-units.md
+  shift_units: pixels
   mu_init: 0.0  # mu_0 (pixels)
   # choice: sigma_0 = std of DrQ-v2's uniform integer shift on {-4..4}, sqrt(80/12) = 2.582 px; the paper gives none
   sigma_init: 2.581988897

@@ -74,6 +74,7 @@ ADDED_KEY_DEFAULTS: dict[str, Any] = {
     "env.render.reflections": True,
     "env.render.skybox": True,
     "env.render.multisampling": True,
+    "agent.model.shift_units": "pixels",  # ShiftNorm before shift_units existed
 }
 
 log = logging.getLogger("shiftnorm")

@@ -143,6 +143,7 @@ class ShiftNorm(DrQV2):
         batchstats_ref_rate: float,
         update_bn_mode: str = "train",
         log_every_frames: int = 1000,
+        shift_units: str = "pixels",
     ) -> None:
         if aug_optimizer not in AUG_OPTIMIZERS:
             raise ValueError(f"aug_optimizer={aug_optimizer!r}: allowed 'sgd' or 'adam'")
@@ -151,6 +152,8 @@ class ShiftNorm(DrQV2):
         if num_views < 1:
             raise ValueError(f"num_views must be >= 1, got {num_views}")
         self._shift_init = (mu_init, sigma_init)
+        self.shift_units = shift_units  # read by make_aug, inside DrQ-v2's constructor
+        self._image_size = obs_shape[-1]
         self.view_mixing = view_mixing  # read by make_trunk, inside DrQ-v2's constructor
         super().__init__(  # by keyword: a parameter added to DrQ-v2 cannot shift these silently
             obs_shape=obs_shape,
@@ -198,7 +201,7 @@ class ShiftNorm(DrQV2):
 
     def make_aug(self, pad: int) -> nn.Module:
         mu_init, sigma_init = self._shift_init
-        return LearnableShift(pad=pad, mu_init=mu_init, sigma_init=sigma_init)
+        return LearnableShift(pad, mu_init, sigma_init, units=self.shift_units, image_size=self._image_size)
 
     def configure_optimizers(self) -> list[torch.optim.Optimizer]:
         critic_params = list(self.critic.parameters())
@@ -375,7 +378,7 @@ class ShiftNorm(DrQV2):
         grad_sigma: torch.Tensor,
         critic_info: dict,
     ) -> None:
-        mu, sigma = self.aug.mu.detach(), self.aug.sigma.detach()
+        mu, sigma = self.aug.mu_px.detach(), self.aug.sigma.detach()  # pixels, whatever shift_units
         metrics = {
             "train/critic_loss": losses["eq7"].detach(),
             "train/loss_critic_eq7": losses["eq7"].detach(),
@@ -401,10 +404,13 @@ class ShiftNorm(DrQV2):
         self.record(metrics, batch.frames)
 
     def shift_gradients(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """Norms of dJ/dmu and dJ/dsigma (sigma = softplus(rho), so dJ/dsigma = dJ/drho / sigmoid(rho))."""
+        """Norms of dJ/dmu and dJ/dsigma per pixel (sigma = softplus(rho), so dJ/dsigma = dJ/drho /
+        sigmoid(rho); in normalized units, a pixel is 1/px_per_unit of a unit)."""
         zero = torch.zeros((), device=self.device)
         g_mu = self.aug.mu.grad
         g_rho = self.aug.rho.grad
         norm_mu = g_mu.norm() if g_mu is not None else zero
         norm_sigma = (g_rho / torch.sigmoid(self.aug.rho.detach())).norm() if g_rho is not None else zero
+        if self.aug.px_per_unit != 1.0:
+            norm_mu, norm_sigma = norm_mu / self.aug.px_per_unit, norm_sigma / self.aug.px_per_unit
         return norm_mu, norm_sigma
