@@ -79,17 +79,14 @@ ENV VIRTUAL_ENV=/opt/venv \
     GIT_PYTHON_REFRESH=quiet
 RUN python3 -m venv /opt/venv
 
-# Dependencies only (the [project] dependencies of pyproject.toml), so that a change to the code,
-# the configs or the README does not reinstall them.
+# Dependencies only: exactly the lock of this variant (requirements/cpu.txt or cuda.txt, `make lock`),
+# so that a change to the code, the configs or the README does not reinstall them.
 ARG TORCH_INDEX_URL=auto
-RUN --mount=type=bind,source=pyproject.toml,target=/tmp/build/pyproject.toml \
+RUN --mount=type=bind,source=requirements,target=/tmp/build/requirements \
     --mount=type=bind,source=docker/pip-install.sh,target=/tmp/build/pip-install.sh \
     --mount=type=bind,source=docker/wheels,target=/wheels \
     --mount=type=cache,target=/root/.cache/pip,sharing=locked \
-    python3 -c 'import sys, tomllib; print("\n".join(tomllib.load(open(sys.argv[1], "rb"))["project"]["dependencies"]))' \
-      /tmp/build/pyproject.toml > /tmp/build-requirements.txt \
- && sh /tmp/build/pip-install.sh -r /tmp/build-requirements.txt \
- && rm /tmp/build-requirements.txt
+    sh /tmp/build/pip-install.sh --lock "/tmp/build/requirements/${VARIANT}.txt"
 
 # The project itself, a regular (non-editable) install, as `pip install .` makes it: setup.py ships
 # conf/ inside the package (shiftnorm/_conf), so nothing of the source tree is kept in the image.

@@ -4,15 +4,21 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 ARGS ?=
 
-.PHONY: install train test test-fast lint format bench params repro report docker-smoke cluster-smoke learn-check video-ui-check mutation clean
+.PHONY: lock install train test test-fast lint format bench params repro report docker-smoke cluster-smoke learn-check video-ui-check mutation clean
 
-$(BIN)/shiftnorm-train: pyproject.toml
+# Exactly the locked versions (requirements/cpu-dev.txt, hashes checked), then the project itself.
+$(BIN)/shiftnorm-train: pyproject.toml requirements/cpu-dev.txt
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[dev]'
+	$(BIN)/pip install --quiet --require-hashes -r requirements/cpu-dev.txt
+	$(BIN)/pip install --quiet --no-deps -e .
 	@touch $@
 
 install: $(BIN)/shiftnorm-train
+
+# Re-resolve requirements/*.txt (exact versions with hashes) from pyproject.toml's ranges (scripts/lock.sh)
+lock: install
+	UV=$(BIN)/uv bash scripts/lock.sh
 
 # A DrQ-v2 smoke run on CPU (about 1.5 minutes on 2 cores), tracked in ./mlflow.db. Extra Hydra overrides: make train ARGS="seed=2"
 train: install

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import mlflow
 import pytest
+import torch
 import yaml
 
 from shiftnorm.config.validate import validate
@@ -185,6 +186,8 @@ def test_one_cell_writes_its_stage_outputs_and_the_report_reads_them(tmp_path, m
     history = client.get_metric_history(summary["run_id"], "eval/episode_reward")
     assert [float(r["episode_reward"]) for r in evals] == pytest.approx([m.value for m in history])
     assert summary["final_eval_return"] == pytest.approx(history[-1].value)
+    env_tags = {k.removeprefix("env."): v for k, v in run.data.tags.items() if k.startswith("env.")}
+    assert summary["environment"] == env_tags and summary["environment"]["torch"] == torch.__version__
     shift = _rows(folder / "shift.csv")
     assert shift and all(400 <= int(r["frame"]) <= 1000 for r in shift)
     assert_shift_within_its_sgd_bound(client, summary["run_id"], shift)

@@ -51,6 +51,29 @@ def test_run_is_tracked_in_sqlite_store_with_frame_steps(finished_run):
     assert all(np.isfinite(m.value) for m in losses)
 
 
+def test_the_run_records_the_environment_that_produced_it(finished_run):
+    """Versions, CPU, GPU and code as env.* tags and environment/<time>.json (runtime/environment.py),
+    checked against what this process itself sees."""
+    import importlib.metadata
+    import json
+    import platform
+
+    _, _, run_id, launch = finished_run
+    client = _client(launch)
+    tags = client.get_run(run_id).data.tags
+    assert tags["env.python"] == platform.python_version()
+    for package in ("torch", "mujoco", "dm-control", "numpy", "lightning"):
+        assert tags[f"env.{package}"] == importlib.metadata.version(package), package
+    flags = set(Path("/proc/cpuinfo").read_text().split("flags")[1].split("\n")[0].split())
+    assert ("avx2" in tags["env.cpu_flags"].split(",")) == ("avx2" in flags)
+    assert tags["env.gpu"] == ("none" if not torch.cuda.is_available() else torch.cuda.get_device_name(0))
+    assert tags["env.git_dirty"] in ("true", "false") and tags["env.git_commit"] == tags["git_commit"]
+    artifact = next(a for a in client.list_artifacts(run_id, "environment") if a.path.endswith(".json"))
+    local = Path(client.download_artifacts(run_id, artifact.path, str(launch / "env-download")))
+    recorded = json.loads(local.read_text())
+    assert {f"env.{k}": str(v) for k, v in recorded.items()}.items() <= tags.items()
+
+
 def test_config_and_checkpoint_are_artifacts(finished_run):
     _, _, run_id, launch = finished_run
     client = _client(launch)

@@ -18,7 +18,7 @@ find_build_client || die "no docker client that can build with BuildKit (install
 CTX=$CACHE/context
 rm -rf "$CTX"
 mkdir -p "$CTX"
-for f in Dockerfile .dockerignore pyproject.toml setup.py MANIFEST.in README.md conf src docker; do
+for f in Dockerfile .dockerignore pyproject.toml setup.py MANIFEST.in README.md conf requirements src docker; do
     cp -a "$REPO/$f" "$CTX/"
 done
 find "$CTX/docker/wheels" -mindepth 1 ! -name .gitignore -exec rm -rf {} +

@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Step 4 of the Docker smoke: a wheelhouse in $SHIFTNORM_DOCKER_CACHE/wheels for an offline image
-# build: the project's [project] dependencies (what the Dockerfile installs) and the build backend
-# of its editable install, resolved and built by the host's pip, which takes this machine's local
-# CPU torch (pip inside the build cannot reach PyPI here, and PyPI's torch is the CUDA build).
+# build: requirements/cpu.txt (the lock the Dockerfile installs; hashes checked on download) and the
+# build backend of the project's install, fetched and built by the host's pip, which takes this
+# machine's local CPU torch (pip inside the build cannot reach PyPI here).
 # Reused while the requirements, the Python and pip are unchanged (a key file in the wheelhouse).
 # SHIFTNORM_DOCKER_WHEELS=0: nothing to do (pip in the build installs from the index).
 #
@@ -22,11 +22,12 @@ if [ -z "$PY" ]; then
 fi
 "$PY" -c 'import sys; assert sys.version_info[:2] == (3, 11)' 2>/dev/null ||
     die "$PY is not Python 3.11, the image's Python (set SHIFTNORM_PYTHON)"
-"$PY" -c 'import sys, tomllib
-deps = tomllib.load(open(sys.argv[1], "rb"))["project"]["dependencies"]
-print("\n".join(deps + ["setuptools>=68", "wheel"]))' "$REPO/pyproject.toml" >"$CACHE/requirements.txt"
+# the image's dependencies are the CPU lock (exact versions; pip checks each download's hash), plus
+# the build backend of the project's own install
+lock=$REPO/requirements/cpu.txt
+[ -f "$lock" ] || die "no $lock (make lock)"
 key=$( (
-    cat "$CACHE/requirements.txt"
+    cat "$lock"
     "$PY" -VV
     "$PY" -m pip --version | cut -d' ' -f1-2
 ) | sha256sum | cut -c1-16)
@@ -37,7 +38,8 @@ fi
 
 rm -rf "$WHEELS.tmp"
 log "pip wheel into $WHEELS ($PY)"
-if ! "$PY" -m pip wheel --quiet -w "$WHEELS.tmp" -r "$CACHE/requirements.txt" >"$LOGS/wheels.log" 2>&1; then
+if ! { "$PY" -m pip wheel --quiet -w "$WHEELS.tmp" --require-hashes -r "$lock" &&
+    "$PY" -m pip wheel --quiet -w "$WHEELS.tmp" "setuptools>=68" wheel; } >"$LOGS/wheels.log" 2>&1; then
     show_log "$LOGS/wheels.log" 30
     die "pip wheel failed (log: $LOGS/wheels.log)"
 fi

@@ -51,6 +51,7 @@ from shiftnorm.runtime.tracking import (
     check_tracking_server,
     flatten,
     log_config,
+    log_environment,
     make_logger,
     resolve_tracking_uri,
 )
@@ -278,6 +279,7 @@ def _open_mlflow_run(
         log.info("resuming MLflow run %s from %s (frame %d)", logger.run_id, resume_from, saved["frames"])
     else:
         log_config(logger, cfg, run_dir)
+    log_environment(logger, run_dir)  # each invocation's: a resume may continue on another machine
     return logger
 
 

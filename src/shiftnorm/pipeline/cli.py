@@ -145,11 +145,16 @@ def export_run(client: Any, run_id: str, folder: Path, summary: dict[str, Any]) 
         [(f, *(shift[n][f] for n in SHIFT_SERIES)) for f in frames],
     )
     export_final_video(client, run_id, folder)  # the report reads its frame from the file name
+    run = client.get_run(run_id)
+    tags = sorted(run.data.tags.items())
+    environment = {k.removeprefix("env."): v for k, v in tags if k.startswith("env.")}
     summary = {
         **summary,
-        "experiment_id": client.get_run(run_id).info.experiment_id,
+        "experiment_id": run.info.experiment_id,
         "final_eval_return": rows[-1][2] if rows else None,
         "final_eval_frame": rows[-1][0] if rows else None,
+        # what produced it (runtime/environment.py: the newest invocation's env.* tags)
+        "environment": environment,
     }
     _atomic_write(folder / "metrics.json", json.dumps(summary, indent=2) + "\n")
 

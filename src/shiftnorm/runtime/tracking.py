@@ -162,6 +162,29 @@ def make_logger(cfg: DictConfig, launch_dir: Path, run_id: str | None = None) ->
     )
 
 
+def log_environment(logger: MLFlowLogger, run_dir: Path) -> dict[str, Any]:
+    """This invocation's environment (runtime/environment.py) as ``env.*`` tags and an artifact."""
+    import json
+    import time
+
+    from mlflow.entities import RunTag
+
+    from shiftnorm.runtime.environment import describe
+
+    env, diff = describe(command_line_overrides())
+    tags = [RunTag(f"env.{k}", str(v)[:5000]) for k, v in env.items()]
+    logger.experiment.log_batch(logger.run_id, tags=tags)
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    path = run_dir / f"environment-{stamp}.json"
+    path.write_text(json.dumps(env, indent=2) + "\n")
+    logger.experiment.log_artifact(logger.run_id, str(path), artifact_path="environment")
+    if diff:
+        patch = run_dir / f"environment-{stamp}.diff"
+        patch.write_text(diff)
+        logger.experiment.log_artifact(logger.run_id, str(patch), artifact_path="environment")
+    return env
+
+
 def log_config(logger: MLFlowLogger, cfg: DictConfig, run_dir: Path) -> None:
     """The whole resolved config as params (dotted keys) and the composed YAML as an artifact."""
     resolved = OmegaConf.to_container(cfg, resolve=True)
