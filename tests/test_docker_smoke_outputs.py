@@ -123,3 +123,13 @@ def test_evaluation_video_is_encoded_in_the_image(data_dir: Path, run: Run):
     assert videos, f"no videos/step_*.mp4 among the run's artifacts in {host}"
     frames = decode_frames(videos[-1])
     assert frames.shape[0] > 1 and frames.shape[-1] == 3, f"{videos[-1]} decodes to {frames.shape}"
+
+
+def test_the_image_has_exactly_the_locked_versions(run: Run):
+    """The container's run recorded its libraries (env.* tags): those of requirements/cpu.txt."""
+    import re
+
+    lock = (ROOT / "requirements" / "cpu.txt").read_text()
+    pins = dict(re.findall(r"^([A-Za-z0-9][A-Za-z0-9._-]*)==(\S+)", lock, re.MULTILINE))
+    for package in ("torch", "mujoco", "dm-control", "numpy", "lightning", "mlflow", "hydra-core"):
+        assert run.data.tags[f"env.{package}"] == pins[package], package

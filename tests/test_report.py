@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -59,6 +60,7 @@ def write_run(
     action_repeat: int = 2,
     shift: bool = False,
     shift_optimizer: dict | None = None,
+    environment: dict | None = None,
 ) -> Path:
     folder = runs / profile / f"{agent}-{task}-s{seed}"
     folder.mkdir(parents=True)
@@ -76,6 +78,8 @@ def write_run(
     }
     if shift_optimizer is not None:
         metrics["shift_optimizer"] = shift_optimizer
+    if environment is not None:
+        metrics["environment"] = environment
     (folder / "metrics.json").write_text(json.dumps(metrics))
     with (folder / "eval.csv").open("w", newline="") as f:
         w = csv.writer(f)
@@ -268,6 +272,29 @@ def test_partial_and_missing_runs_are_reported_and_not_counted(tmp_path: Path) -
     assert curve_runs == {"drqv2-cartpole_swingup-s1", "drqv2-cartpole_swingup-s2"}
     iqm_final = next(r for r in read_rows(out / "iqm.csv") if r["budget"] == "final")
     assert (iqm_final["n_scores"], iqm_final["n_planned"]) == ("1", "3")
+
+
+def test_the_page_lists_the_environments_and_flags_runs_from_different_ones(tmp_path: Path) -> None:
+    env = {"python": "3.11.7", "torch": "2.13.0+cpu", "mujoco": "4.2.0", "cpu": "AMD EPYC",
+           "cpu_flags": "avx2", "gpu": "none", "git_commit": "abc", "overrides": "seed=1"}  # fmt: skip
+    params = write_params(tmp_path, ["drqv2"], ["cartpole_swingup"], [1, 2, 3])
+    runs = tmp_path / "runs"
+    evals = linear_evals(200_000, 20_000, 1)
+    write_run(runs, "drqv2", "cartpole_swingup", 1, evals, environment=env)
+    write_run(runs, "drqv2", "cartpole_swingup", 2, evals, environment={**env, "overrides": "seed=2"})
+    write_run(runs, "drqv2", "cartpole_swingup", 3, evals)  # written before environments were recorded
+    build_report(params, runs, tmp_path / "same", reps=REPS)
+    page = (tmp_path / "same" / "README.md").read_text()
+    assert "## Environments" in page and "Warning" not in page  # the overrides are not the environment
+    assert "1. 2 run(s): python 3.11.7, torch 2.13.0+cpu, mujoco 4.2.0, cpu AMD EPYC" in page
+    assert "- Not recorded: drqv2-cartpole_swingup-s3." in page
+
+    shutil.rmtree(runs / "smoke" / "drqv2-cartpole_swingup-s2")
+    write_run(runs, "drqv2", "cartpole_swingup", 2, evals, environment={**env, "torch": "2.12.0+cpu"})
+    build_report(params, runs, tmp_path / "mixed", reps=REPS)
+    page = (tmp_path / "mixed" / "README.md").read_text()
+    assert "**Warning: the runs come from 2 different environments** (they differ in torch)" in page
+    assert "torch 2.12.0+cpu" in page and "torch 2.13.0+cpu" in page
 
 
 # --- IQM and the stratified bootstrap -------------------------------------------------------------

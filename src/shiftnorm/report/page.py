@@ -7,6 +7,7 @@ from pathlib import Path
 
 from shiftnorm.pipeline.grid import Profile
 from shiftnorm.report.budgets import fmt_frames
+from shiftnorm.report.environments import environment_section
 from shiftnorm.report.exports import run_counts
 from shiftnorm.report.figures import ABLATION_LABELS, ABLATION_VARIANTS, shift_drift_note
 from shiftnorm.report.iqm import IQMRow, iqm_markdown
@@ -68,6 +69,7 @@ def render_page(
         "| --- | --- | --- | --- | --- | --- | --- | --- |",
         *(_run_row(r) for r in runs),
         "",
+        *environment_section(runs),
         "## Table 2",
         "",
         table2_markdown(table),

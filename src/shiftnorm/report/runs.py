@@ -53,6 +53,7 @@ class Run:
     shift: dict[str, np.ndarray] | None = None  # SHIFT_COLUMNS -> values; None without shift rows
     # aug_optimizer, aug_lr, num_seed_frames, update_every_steps of a learned shift (metrics.json)
     shift_optimizer: dict[str, Any] | None = None
+    environment: dict[str, Any] | None = None  # metrics.json: what produced the run (env.* tags)
 
     @property
     def name(self) -> str:
@@ -174,6 +175,7 @@ def load_run(folder: Path, agent: str, task: str, seed: int) -> Run:
         eval_returns=returns,
         shift=shift,
         shift_optimizer=m.get("shift_optimizer") if isinstance(m.get("shift_optimizer"), dict) else None,
+        environment=m.get("environment") if isinstance(m.get("environment"), dict) else None,
     )
 
 
