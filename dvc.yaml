@@ -28,7 +28,15 @@ stages:
       - src/shiftnorm/pipeline/grid.py
       - src/shiftnorm/pipeline/run_selection.py
       - src/shiftnorm/replay
-      - src/shiftnorm/runtime
+      - src/shiftnorm/runtime/__init__.py
+      - src/shiftnorm/runtime/checkpoints.py
+      - src/shiftnorm/runtime/environment.py
+      - src/shiftnorm/runtime/memory.py
+      - src/shiftnorm/runtime/progress.py
+      - src/shiftnorm/runtime/stop_signals.py
+      - src/shiftnorm/runtime/sweep_summary.py
+      - src/shiftnorm/runtime/tracking.py
+      - src/shiftnorm/runtime/videos.py
       - src/shiftnorm/train.py
       - conf/config.yaml
       - conf/agent
