@@ -186,6 +186,24 @@ def test_a_config_hydra_cannot_compose_exits_2_and_writes_nothing(override, list
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.parametrize("frames", [5000, 30_000])
+def test_only_shortening_a_run_gives_a_valid_run(frames):
+    """The default cadences (evaluation 40000, log 2000, checkpoint 100000 frames) follow a shorter
+    budget; before, task.num_train_frames=5000 alone was refused twice. (Below Table 3's 4000 seed
+    frames a run has no update, and that is still refused, naming agent.loop.num_seed_frames.)"""
+    from shiftnorm.config.validate import ConfigError, validate
+
+    cfg = compose_config([f"task.num_train_frames={frames}"])
+    validate(cfg, on_this_machine=False)  # raises on any error
+    assert cfg.eval_every_frames == min(40_000, frames) and cfg.log_every_frames == min(2000, frames)
+    assert cfg.checkpoint.every_frames == min(100_000, frames)
+    # the paper's budget keeps the paper's cadence, and a cadence the user sets is checked as given
+    assert compose_config([]).eval_every_frames == 40_000
+    with pytest.raises(ConfigError, match="log_every_frames=5000: above task.num_train_frames=1000"):
+        set_by_user = compose_config(["task.num_train_frames=1000", "log_every_frames=5000"])
+        validate(set_by_user, on_this_machine=False)
+
+
 def test_every_preset_and_profile_validates():
     """The shipped shortcuts pass the checks above (e.g. no cadence beyond their budgets)."""
     from shiftnorm.config.compose import CONF_DIR

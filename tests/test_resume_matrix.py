@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import re
 import signal
+import subprocess
+import time
 from pathlib import Path
 
 import mlflow
@@ -28,7 +30,6 @@ from tests.test_resume import (
     cli,
     freeze_then_kill,
     metrics_by_step,
-    wait_for,
     wait_for_updates,
     wait_until_ready,
 )
@@ -63,6 +64,18 @@ def _uninterrupted(root: Path, agent: str):
     return metrics_by_step(root)
 
 
+def wait_until_pruned(new: Path, old: Path, proc: subprocess.Popen, timeout_s: float = 300) -> None:
+    """Until ``new`` exists and ``old`` is gone (checkpoint.keep_last=1 pruned it)."""
+    deadline = time.time() + timeout_s
+    while time.time() < deadline:
+        if new.exists() and not old.exists():
+            return
+        if proc.poll() is not None:
+            raise AssertionError(f"run ended early:\n{proc.stdout.read()}")
+        time.sleep(0.05)
+    raise AssertionError(f"{new.name} did not appear with {old.name} pruned")
+
+
 @pytest.mark.parametrize("agent", ["shiftnorm", "sac"])
 def test_sigterm_then_sigkill_with_pruning_and_a_perf_change_resumes_exactly(agent, tmp_path):
     ref_run, ref = _uninterrupted(tmp_path / "straight", agent)
@@ -85,7 +98,9 @@ def test_sigterm_then_sigkill_with_pruning_and_a_perf_change_resumes_exactly(age
     assert stopped.info.status == "KILLED"
 
     second = _run(chain, agent, "perf.replay_frames=pinned")
-    wait_for(f"checkpoints/{run_name}/*/frame-000000002000.ckpt", chain, second)
+    # killed only once the save has finished, prune included: the new checkpoint appears (os.replace)
+    # before the old one is pruned, and a kill in between is a kill mid-save, not this test's case
+    wait_until_pruned(ckpt_dir / "frame-000000002000.ckpt", ckpt_dir / "frame-000000001000.ckpt", second)
     freeze_then_kill(second)
     assert sorted(p.name for p in ckpt_dir.glob("frame-*.ckpt")) == ["frame-000000002000.ckpt"]  # pruned
     assert not (ckpt_dir / "STATUS").exists()  # a SIGKILLed run records nothing

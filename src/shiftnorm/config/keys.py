@@ -54,6 +54,18 @@ STEPS_TO_FRAMES = "steps_to_frames"
 EVAL_EVERY_STEPS_F1 = 20_000  # F.1: "evaluated with the same periodicity of 20000 environment steps"
 
 
+# A default cadence that a shorter budget caps: ${at_most:CADENCE,${task.num_train_frames}}, so that
+# shortening a run (task.num_train_frames=800) gives a valid run instead of "above the budget" errors.
+# A cadence the user sets is never capped: validate.py refuses one above the budget.
+AT_MOST = "at_most"
+BUDGET = "${task.num_train_frames}"
+
+
+def capped(cadence: int | str) -> str:
+    """The interpolation of a default cadence capped at the budget (frames)."""
+    return f"${{{AT_MOST}:{cadence},{BUDGET}}}"
+
+
 # A run's name: ${cell_name:${agent.name},${task.name},${seed}}
 CELL_NAME = "cell_name"
 # Overrides that do not change what a cell trains, so not part of its name: where it logs and resumes.
@@ -96,6 +108,8 @@ def register_resolvers() -> None:
 
     if not OmegaConf.has_resolver(STEPS_TO_FRAMES):
         OmegaConf.register_new_resolver(STEPS_TO_FRAMES, lambda steps, repeat: int(steps) * int(repeat))
+    if not OmegaConf.has_resolver(AT_MOST):
+        OmegaConf.register_new_resolver(AT_MOST, lambda cadence, budget: min(int(cadence), int(budget)))
     if not OmegaConf.has_resolver(CELL_NAME):
         OmegaConf.register_new_resolver(CELL_NAME, cell_name)
 
@@ -129,7 +143,7 @@ class CheckpointConfig:
     dir: str = "checkpoints/${run_name}"  # one subfolder per MLflow run id: checkpoints + replay segments
     # taken at the first episode end at or after each multiple; 0: only on a stop signal (and the
     # final.ckpt of a finished run)
-    every_frames: int = setting(100_000, NON_NEGATIVE_INT)
+    every_frames: int = setting(capped(100_000), NON_NEGATIVE_INT)
     keep_last: int = setting(2, POSITIVE_INT)
 
 
@@ -238,11 +252,11 @@ class TrainConfig:
     # 2's "100k/500k steps", read the same way by the report), so 20000 x action_repeat frames: 40000
     # at action repeat 2, 80000 for hopper_hop's 4 (DrQ-v2 evaluates every 10000 frames).
     eval_every_frames: int = setting(  # 0: no evaluation
-        f"${{{STEPS_TO_FRAMES}:{EVAL_EVERY_STEPS_F1},${{task.action_repeat}}}}", NON_NEGATIVE_INT
+        capped(f"${{{STEPS_TO_FRAMES}:{EVAL_EVERY_STEPS_F1},${{task.action_repeat}}}}"), NON_NEGATIVE_INT
     )
     num_eval_episodes: int = setting(10, POSITIVE_INT)  # F.1
     video: VideoConfig = setting(VideoConfig)
-    log_every_frames: int = setting(2000, POSITIVE_INT)  # train/* metrics are averaged over this many frames
+    log_every_frames: int = setting(capped(2000), POSITIVE_INT)  # train/* metrics: averaged over this span
     checkpoint: CheckpointConfig = setting(CheckpointConfig)
     trainer: TrainerConfig = setting(TrainerConfig)
     perf: PerfConfig = setting(PerfConfig)
