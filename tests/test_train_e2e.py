@@ -54,6 +54,7 @@ def test_run_is_tracked_in_sqlite_store_with_frame_steps(finished_run):
 def test_the_run_records_the_environment_that_produced_it(finished_run):
     """Versions, CPU, GPU and code as env.* tags and environment/<time>.json (runtime/environment.py),
     checked against what this process itself sees."""
+    import hashlib
     import importlib.metadata
     import json
     import platform
@@ -68,6 +69,8 @@ def test_the_run_records_the_environment_that_produced_it(finished_run):
     assert ("avx2" in tags["env.cpu_flags"].split(",")) == ("avx2" in flags)
     assert tags["env.gpu"] == ("none" if not torch.cuda.is_available() else torch.cuda.get_device_name(0))
     assert tags["env.git_dirty"] in ("true", "false") and tags["env.git_commit"] == tags["git_commit"]
+    lock = Path(__file__).resolve().parents[1] / "requirements" / "cpu-dev.txt"
+    assert tags["env.lock_sha256"] == hashlib.sha256(lock.read_bytes()).hexdigest()[:16]
     artifact = next(a for a in client.list_artifacts(run_id, "environment") if a.path.endswith(".json"))
     local = Path(client.download_artifacts(run_id, artifact.path, str(launch / "env-download")))
     recorded = json.loads(local.read_text())

@@ -25,6 +25,19 @@ if [ "${#missing[@]}" -gt 0 ]; then
              munge slurmctld slurmd slurm-client postgresql >> /tmp/shiftnorm-cluster-apt.log 2>&1; } \
         || { say "FAILED: apt-get install (log: /tmp/shiftnorm-cluster-apt.log)"; exit 1; }
     PG_BIN=$(ls -d /usr/lib/postgresql/*/bin | sort -V | tail -1)
+    # Debian's post-install scripts may start the packages' own daemons (PostgreSQL's "main" cluster
+    # on 5432, munged, slurmctld, slurmd). This script installed them, so it stops them: what the
+    # smoke uses runs from $CLUSTER_DIR, and nothing of ours may outlive down.sh. Only the services
+    # of packages that were missing, never one that was already on this machine.
+    services=()
+    for m in "${missing[@]}"; do
+        case "$m" in
+            postgresql) services+=(postgresql) ;;
+            munged) services+=(munge) ;;
+            slurmctld | slurmd) services+=("$m") ;;
+        esac
+    done
+    for svc in "${services[@]}"; do service "$svc" stop >/dev/null 2>&1 || true; done
     say "apt took $(($(date +%s) - t)) s"
 fi
 "$MLFLOW_BIN" --version >/dev/null 2>&1 || { say "FAILED: no MLflow at $MLFLOW_BIN (make install)"; exit 1; }

@@ -72,6 +72,13 @@ CELL_NAME = "cell_name"
 NOT_IDENTITY = ("agent", "task", "seed", "run_name", "run_dir", "resume", "checkpoint.dir", "mlflow.")
 
 
+def command_line_overrides() -> list[str]:
+    """This run's (or this sweep cell's) command-line overrides, as Hydra recorded them."""
+    from hydra.core.hydra_config import HydraConfig
+
+    return list(HydraConfig.get().overrides.task) if HydraConfig.initialized() else []
+
+
 def sweep_cell_overrides() -> list[str]:
     """In a Hydra multirun: this cell's command-line overrides that change what it trains, sorted."""
     from hydra.core.hydra_config import HydraConfig
@@ -80,7 +87,7 @@ def sweep_cell_overrides() -> list[str]:
     if not HydraConfig.initialized() or HydraConfig.get().mode != RunMode.MULTIRUN:
         return []
     out = []
-    for item in HydraConfig.get().overrides.task:
+    for item in command_line_overrides():
         key = item.split("=", 1)[0].lstrip("+~")
         if not any(key == k or (k.endswith(".") and key.startswith(k)) for k in NOT_IDENTITY):
             out.append(item)

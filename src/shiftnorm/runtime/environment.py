@@ -19,7 +19,7 @@ from typing import Any
 PACKAGES = ("torch", "mujoco", "dm-control", "numpy", "lightning", "mlflow", "hydra-core")
 CPU_FLAGS = ("amx_bf16", "avx512_bf16", "avx512f", "avx2")  # which fast paths the CPU has
 REPO = Path(__file__).resolve().parents[3]  # a source checkout (editable install)
-LOCK_FILES = ("requirements/lock-cpu.txt",)
+LOCK_FILES = ("requirements/cpu-dev.txt",)  # what `make install` installs (scripts/lock.sh)
 
 
 def _version(package: str) -> str:
@@ -95,7 +95,7 @@ def lock_hash() -> str:
     return "no lock file"
 
 
-def describe(overrides: list[str] | None = None) -> tuple[dict[str, Any], str | None]:
+def describe() -> tuple[dict[str, Any], str | None]:
     """(everything above as flat strings, the uncommitted diff or None)."""
     code, diff = code_description()
     env: dict[str, Any] = {
@@ -105,6 +105,5 @@ def describe(overrides: list[str] | None = None) -> tuple[dict[str, Any], str | 
         **cpu_description(),
         **gpu_description(),
         **code,
-        "overrides": " ".join(overrides or []),
     }
     return env, diff

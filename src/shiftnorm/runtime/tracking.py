@@ -128,13 +128,6 @@ def newest_run(uri: str, run_name: str, experiment: str | None = None) -> Any:
     return runs[0] if runs else None
 
 
-def command_line_overrides() -> list[str]:
-    """This run's (or this sweep cell's) command-line overrides, as Hydra recorded them."""
-    from hydra.core.hydra_config import HydraConfig
-
-    return list(HydraConfig.get().overrides.task) if HydraConfig.initialized() else []
-
-
 def make_logger(cfg: DictConfig, launch_dir: Path, run_id: str | None = None) -> MLFlowLogger:
     """A logger on a new run, or on the existing ``run_id`` when resuming."""
     uri = resolve_tracking_uri(cfg.mlflow.tracking_uri, launch_dir)
@@ -149,9 +142,6 @@ def make_logger(cfg: DictConfig, launch_dir: Path, run_id: str | None = None) ->
         "run_kind": "train",  # shiftnorm-eval's runs carry the same three tags: run_selection.py
         "git_commit": git_commit(Path(__file__).parent),
     }
-    overrides = command_line_overrides()
-    if overrides:  # what the user gave, as given (the run's params hold the resolved values)
-        tags["overrides"] = " ".join(overrides)[:5000]
     return MLFlowLogger(
         experiment_name=cfg.mlflow.experiment_name,
         run_name=cfg.run_name,
@@ -163,16 +153,19 @@ def make_logger(cfg: DictConfig, launch_dir: Path, run_id: str | None = None) ->
 
 
 def log_environment(logger: MLFlowLogger, run_dir: Path) -> dict[str, Any]:
-    """This invocation's environment (runtime/environment.py) as ``env.*`` tags and an artifact."""
+    """This invocation's environment (runtime/environment.py) as ``env.*`` tags and an artifact, and
+    its command-line overrides as given as the tag ``overrides`` (the params hold resolved values)."""
     import json
     import time
 
     from mlflow.entities import RunTag
 
+    from shiftnorm.config.keys import command_line_overrides
     from shiftnorm.runtime.environment import describe
 
-    env, diff = describe(command_line_overrides())
+    env, diff = describe()
     tags = [RunTag(f"env.{k}", str(v)[:5000]) for k, v in env.items()]
+    tags.append(RunTag("overrides", " ".join(command_line_overrides())[:5000]))
     logger.experiment.log_batch(logger.run_id, tags=tags)
     stamp = time.strftime("%Y%m%d-%H%M%S")
     path = run_dir / f"environment-{stamp}.json"
