@@ -1,4 +1,5 @@
-# Everyday commands. `make train` and `make test` work on a fresh machine with only python3.
+# Everyday commands. `make train` and `make test` work on a fresh machine with the README's prerequisites
+# (scripts/check_prereqs.sh checks them first and prints the apt line that installs what is missing).
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
@@ -8,6 +9,7 @@ ARGS ?=
 
 # Exactly the locked versions (requirements/cpu-dev.txt, hashes checked), then the project itself.
 $(BIN)/shiftnorm-train: pyproject.toml requirements/cpu-dev.txt
+	@PYTHON=$(PYTHON) bash scripts/check_prereqs.sh
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet --require-hashes -r requirements/cpu-dev.txt
@@ -22,6 +24,7 @@ lock: install
 
 # A DrQ-v2 smoke run on CPU (about 1.5 minutes on 2 cores), tracked in ./mlflow.db. Extra Hydra overrides: make train ARGS="seed=2"
 train: install
+	@PYTHON=$(PYTHON) bash scripts/check_prereqs.sh
 	$(BIN)/shiftnorm-train preset=quick $(ARGS)
 	@echo "Runs are in ./mlflow.db; browse them with: $(BIN)/mlflow ui --backend-store-uri sqlite:///$(CURDIR)/mlflow.db"
 

@@ -156,18 +156,33 @@ def test_resume_may_change_execution_modes_but_not_rendering():
     assert resume_mismatches(cheap, older) == ["env.render.shadows: checkpoint True, now False"]
 
 
+_HYDRA_COULD_NOT = "Hydra could not compose the config (above); nothing was written"
+
+
 @pytest.mark.parametrize(
-    ("override", "listing"),
+    ("override", "listing", "last_line"),
     [
-        ("agent=drqv3", "Could not find 'agent/drqv3'"),
-        ("task=cartpole_nope", "Could not find 'task/cartpole_nope'"),
-        ("agent.model.lr=[1", "no viable alternative at input '[1'"),
-        ("+seed=3", "Could not append to config. An item is already at 'seed'"),
+        (
+            "agent=drqv3",
+            "Could not find 'agent/drqv3'",
+            "agent=drqv3: no such agent; choose one of ddpg, drqv2, random, sac, shiftnorm, "
+            "shiftnorm_critic, shiftnorm_hdist, shiftnorm_xstats (nothing was written)",
+        ),
+        (
+            "task=not_a_task",
+            "Could not find 'task/not_a_task'",
+            "task=not_a_task: no such task; choose one of cartpole_swingup, cheetah_run, finger_spin, "
+            "hopper_hop, pendulum_swingup, quadruped_walk, reacher_easy, walker_run, walker_walk "
+            "(nothing was written)",
+        ),
+        ("agent.model.lr=[1", "no viable alternative at input '[1'", _HYDRA_COULD_NOT),
+        ("+seed=3", "Could not append to config. An item is already at 'seed'", _HYDRA_COULD_NOT),
     ],
 )
 @pytest.mark.system
-def test_a_config_hydra_cannot_compose_exits_2_and_writes_nothing(override, listing, tmp_path):
-    """Hydra's own message (the listing of the group's options) is kept; the exit code is ours."""
+def test_a_config_hydra_cannot_compose_exits_2_and_writes_nothing(override, listing, last_line, tmp_path):
+    """Hydra's own message (the listing of the group's options) is kept; the closing line and the exit
+    code are ours: for an unknown choice, the line names it and the choices there are."""
     env = {k: v for k, v in os.environ.items() if k not in ("MLFLOW_TRACKING_URI", "HYDRA_FULL_ERROR")}
     proc = subprocess.run(
         [sys.executable, "-m", "shiftnorm.train", override],
@@ -179,29 +194,40 @@ def test_a_config_hydra_cannot_compose_exits_2_and_writes_nothing(override, list
     )
     assert proc.returncode == 2, proc.stderr
     assert listing in proc.stderr
-    assert proc.stderr.rstrip().endswith(
-        "shiftnorm-train: Hydra could not compose the config (above); nothing was written"
-    )
+    assert proc.stderr.rstrip().splitlines()[-1] == f"shiftnorm-train: {last_line}"
     assert "Traceback" not in proc.stderr
     assert list(tmp_path.iterdir()) == []
 
 
-@pytest.mark.parametrize("frames", [5000, 30_000])
+@pytest.mark.parametrize("frames", [600, 5000, 30_000])
 def test_only_shortening_a_run_gives_a_valid_run(frames):
     """The default cadences (evaluation 40000, log 2000, checkpoint 100000 frames) follow a shorter
-    budget; before, task.num_train_frames=5000 alone was refused twice. (Below Table 3's 4000 seed
-    frames a run has no update, and that is still refused, naming agent.loop.num_seed_frames.)"""
+    budget, and so do the default seed frames (Table 3's 4000) below 8000 frames: the budget's first
+    half, in whole env steps (here both even). Before, task.num_train_frames=5000 alone was refused
+    twice, and 600 (a budget below the seed frames) was refused naming agent.loop.num_seed_frames."""
     from shiftnorm.config.validate import ConfigError, validate
 
     cfg = compose_config([f"task.num_train_frames={frames}"])
     validate(cfg, on_this_machine=False)  # raises on any error
     assert cfg.eval_every_frames == min(40_000, frames) and cfg.log_every_frames == min(2000, frames)
     assert cfg.checkpoint.every_frames == min(100_000, frames)
-    # the paper's budget keeps the paper's cadence, and a cadence the user sets is checked as given
-    assert compose_config([]).eval_every_frames == 40_000
+    repeat = cfg.task.action_repeat  # cartpole_swingup: 2 (Table 3)
+    assert cfg.agent.loop.num_seed_frames == {600: 300, 5000: 2500, 30_000: 4000}[frames] and repeat == 2
+    # whole env steps: half of 1004 frames at action repeat 4 is 502 frames, not a multiple of 4
+    hopper = compose_config(["task=hopper_hop", "task.num_train_frames=1004"])
+    validate(hopper, on_this_machine=False)
+    assert hopper.task.action_repeat == 4 and hopper.agent.loop.num_seed_frames == 500
+    # the paper's budget keeps the paper's cadence and seed frames, and a value the user sets is
+    # checked as given
+    paper = compose_config([])
+    assert paper.eval_every_frames == 40_000 and paper.agent.loop.num_seed_frames == 4000
     with pytest.raises(ConfigError, match="log_every_frames=5000: above task.num_train_frames=1000"):
         set_by_user = compose_config(["task.num_train_frames=1000", "log_every_frames=5000"])
         validate(set_by_user, on_this_machine=False)
+    with pytest.raises(
+        ConfigError, match="agent.loop.num_seed_frames=4000: must be < task.num_train_frames=600"
+    ):
+        validate(compose_config(["task.num_train_frames=600", "agent.loop.num_seed_frames=4000"]), False)
 
 
 def test_every_preset_and_profile_validates():

@@ -183,7 +183,7 @@ def test_shiftnorm_eval_bad_input_exits_2_with_one_line(video_runs, tmp_path, mo
     )
     assert "unknown key" in _bad([f"checkpoint={ckpt}", "epsiodes=3"], tmp_path, capsys)
     assert "holds a drqv2 agent" in _bad([f"checkpoint={ckpt}", "agent=shiftnorm"], tmp_path, capsys)
-    line = _bad([f"checkpoint={ckpt}", "task.name=walker_walk"], tmp_path, capsys)
+    line = _bad([f"checkpoint={ckpt}", "task=walker_walk"], tmp_path, capsys)
     assert "action shape (6,)" in line and "trained with (1,)" in line
     # a checkpoint whose config names other network sizes than its weights have
     ckpt_data = torch.load(ckpt, map_location="cpu", weights_only=False)

@@ -10,7 +10,8 @@ replay:
   batch_size: 256
 
 loop:
-  num_seed_frames: 4000  # no updates before this many env frames
+  # Table 3: no updates before 4000 env frames; a budget under 8000 frames seeds its first half instead
+  num_seed_frames: ${seed_frames_within:4000,${task.num_train_frames},${task.action_repeat}}
   update_every_steps: 2  # one update per 2 env steps
 
 model:

@@ -19,7 +19,8 @@ replay:
 loop:
   # SAC-AE init_steps = DrQ num_seed_steps = 1000 env steps, i.e. 2000 frames at action repeat 2
   # (updates start at 500 env steps on hopper's repeat 4, as DrQ-v2's 4000 frames do there) [DrQ-v2: 4000]
-  num_seed_frames: 2000
+  # no updates before this many env frames; a budget under 4000 frames seeds its first half instead
+  num_seed_frames: ${seed_frames_within:2000,${task.num_train_frames},${task.action_repeat}}
   update_every_steps: 1  # SAC-AE, DrQ: one update per env step [DrQ-v2: 2]
 
 model:

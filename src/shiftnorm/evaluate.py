@@ -1,20 +1,26 @@
 """``shiftnorm-eval``: evaluate a saved agent, log the returns (and a video) to a new MLflow run.
 
-    shiftnorm-eval checkpoint=<folder or .ckpt> [episodes=10] [seed=S] [video=true] [task.name=...]
+    shiftnorm-eval checkpoint=<folder or .ckpt> [episodes=10] [seed=S] [video=true] [task=...]
     shiftnorm-eval run_id=<training run id> ...           # its checkpoints/final.ckpt artifact
     shiftnorm-eval checkpoint=... last_eval=true          # the run's last evaluation, again
+    shiftnorm-eval --help                                 # every key, its default and what is allowed
 
-The agent, its networks and its env settings come from the checkpoint's config; only ``task.*`` may
-be changed, to a task with the same action and observation shapes. Episodes are deterministic, with
-the acting rule of training's evaluations (``shiftnorm.data.eval_episodes.run_episodes``). By default the
-checkpoint's weights act on fresh episodes of the eval env seeded ``seed + EVAL_SEED_OFFSET`` (the
-training seed's eval env starts there too). ``last_eval=true`` instead takes the weights and the eval
-env's RandomState of the training run's last evaluation, both kept in every checkpoint: with as many
-episodes, it reproduces that evaluation's return. Exit 0, or 2 on bad input with one line.
+Overrides are Hydra's, as ``shiftnorm-train``'s: Hydra's compose API reads them against the defaults
+of ``EvalConfig`` (registered in Hydra's config store), then our validation checks types and ranges.
+The agent, its networks and its env settings come from the checkpoint's config; only the task name
+and camera may be changed, to a task with the same action and observation shapes. Episodes are
+deterministic, with the acting rule of training's evaluations
+(``shiftnorm.data.eval_episodes.run_episodes``). By default the checkpoint's weights act on fresh
+episodes of the eval env seeded ``seed + EVAL_SEED_OFFSET`` (the training seed's eval env starts
+there too). ``last_eval=true`` instead takes the weights and the eval env's RandomState of the
+training run's last evaluation, both kept in every checkpoint: with as many episodes, it reproduces
+that evaluation's return. Exit 0, or 2 on bad input with one line (nothing written).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import re
 import sys
 import tempfile
 from dataclasses import dataclass
@@ -33,58 +39,126 @@ from shiftnorm.runtime.tracking import check_tracking_server, ensure_experiment,
 from shiftnorm.runtime.videos import VIDEO_DIR, encode_mp4, video_name
 
 FINAL_ARTIFACT = "checkpoints/final.ckpt"  # what shiftnorm-train logs when a run finishes
-TASK_KEYS_ALLOWED = ("name", "camera_id")  # task.* a user may change; the rest define the training
-
-
-@dataclass(kw_only=True)
-class EvalTask:
-    name: str | None = None
-    camera_id: int | None = setting(None, Allowed(lambda v: v is None or v >= 0, "null or an integer >= 0"))
+# (eval key, task key) a user may change; the rest of task.* defines the training
+TASK_KEYS_ALLOWED = (("task", "name"), ("camera_id", "camera_id"))
 
 
 @dataclass(kw_only=True)
 class EvalMlflow:
-    tracking_uri: str | None = None  # null: $MLFLOW_TRACKING_URI, else sqlite:///<cwd>/mlflow.db
-    experiment_name: str | None = None  # null: the training run's experiment name
+    tracking_uri: str | None = None
+    experiment_name: str | None = None
 
 
 @dataclass(kw_only=True)
 class EvalConfig:
-    checkpoint: str | None = None  # a .ckpt file, or a run's checkpoint folder (final.ckpt, else the newest)
-    run_id: str | None = None  # or: the final.ckpt artifact of this MLflow training run
+    checkpoint: str | None = None
+    run_id: str | None = None
     episodes: int = setting(10, POSITIVE_INT)
     seed: int | None = setting(None, Allowed(lambda v: v is None or v >= 0, "null or an integer >= 0"))
     last_eval: bool = False
     video: bool = True
     video_render_size: int | None = setting(None, Allowed(lambda v: v is None or v >= 16, "null or >= 16"))
-    agent: str | None = None  # if given, the checkpoint's agent must be this one
-    task: EvalTask = setting(EvalTask)
+    agent: str | None = None
+    task: str | None = None
+    camera_id: int | None = setting(None, Allowed(lambda v: v is None or v >= 0, "null or an integer >= 0"))
     mlflow: EvalMlflow = setting(EvalMlflow)
-    out_dir: str = "eval-runs"  # where videos are written before they are logged
+    out_dir: str = "eval-runs"
+
+
+# What each key means, for --help (tests/test_eval_cli.py checks that every key has a line)
+KEY_HELP = {
+    "checkpoint": "a .ckpt file, or a run's checkpoint folder (its final.ckpt, else the newest frame-*.ckpt)",
+    "run_id": "or: the final.ckpt artifact of this MLflow training run (give exactly one of the two)",
+    "episodes": "deterministic episodes to run",
+    "seed": "the eval env's seed is seed + 1000 as in training (null: the training run's seed)",
+    "last_eval": "true: the weights and eval-env state of the run's last evaluation (reproduces its return)",
+    "video": "log the first episode as an MP4 (videos/step_<frame>.mp4)",
+    "video_render_size": "null: the agent's own pixels; N: render the video at NxN from the same camera",
+    "agent": "if given, the checkpoint's agent must be this one",
+    "task": "another task with the same action and observation shapes (null: the training task)",
+    "camera_id": "another camera of the task (null: the training run's)",
+    "mlflow.tracking_uri": "null: $MLFLOW_TRACKING_URI, else sqlite:///<cwd>/mlflow.db",
+    "mlflow.experiment_name": "null: the training run's experiment",
+    "out_dir": "where videos are written before they are logged",
+}
+TYPE_TEXT = {"bool": "true or false", "str": "a string", "str | None": "a string or null"}
+EVAL_CONFIG_NAME = "shiftnorm_eval"  # EvalConfig's defaults, in Hydra's config store
 
 
 class EvalInputError(ValueError):
     """Bad input: one line, exit 2."""
 
 
+def _flat_keys(cls: type = EvalConfig, prefix: str = "") -> list[tuple[str, Any, str]]:
+    """(key, default, allowed) of every key of the schema, nested keys dotted."""
+    out = []
+    for f in dataclasses.fields(cls):
+        if f.default_factory is not dataclasses.MISSING:
+            out += _flat_keys(f.default_factory, f"{prefix}{f.name}.")
+        else:
+            allowed = f.metadata.get("allowed")
+            out.append((f"{prefix}{f.name}", f.default, allowed.text if allowed else TYPE_TEXT[f.type]))
+    return out
+
+
+def help_text() -> str:
+    lines = [
+        __doc__.split("\n\n")[0],
+        "",
+        "usage: shiftnorm-eval checkpoint=<...> | run_id=<...> [key=value ...]",
+        "",
+    ]
+    lines.append("keys (default; allowed):")
+    for key, default, allowed in _flat_keys():
+        shown = "null" if default is None else str(default).lower() if isinstance(default, bool) else default
+        lines.append(f"  {key}={shown}  ({allowed})")
+        lines.append(f"      {KEY_HELP[key]}")
+    return "\n".join(lines)
+
+
+def _hydra_problem(exc: Exception, argv: list[str]) -> str:
+    """One line for an override Hydra refused."""
+    text = str(exc)
+    unknown = re.search(r"Could not override '([^']+)'", text)
+    if unknown:
+        key = unknown.group(1)
+        given = next((a for a in argv if a.split("=", 1)[0].lstrip("+~") == key), key)
+        keys = ", ".join(k for k, _, _ in _flat_keys())
+        return f"{given}: unknown key (allowed: {keys}; shiftnorm-eval --help)"
+    first = text.strip().splitlines()[0] if text.strip() else exc.__class__.__name__
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.errors import HydraException
+
+    parser = OverridesParser.create()
+    for arg in argv:  # name the override Hydra could not parse
+        try:
+            parser.parse_override(arg)
+        except HydraException:
+            return f"{arg}: not a valid override ({first}); overrides are key=value, as shiftnorm-train's"
+    return first
+
+
 def parse(argv: list[str]) -> EvalConfig:
-    bad = [a for a in argv if "=" not in a]
-    if bad:
-        raise EvalInputError(f"{bad[0]!r}: arguments are key=value (e.g. checkpoint=path episodes=10)")
+    """The overrides, composed by Hydra over EvalConfig's defaults, then validated."""
+    from hydra import compose, initialize
+    from hydra.core.config_store import ConfigStore
+    from hydra.errors import HydraException
+
+    ConfigStore.instance().store(name=EVAL_CONFIG_NAME, node=OmegaConf.create(defaults(EvalConfig)))
     try:
-        given = OmegaConf.to_container(OmegaConf.from_dotlist(argv), resolve=True)
-    except Exception as exc:  # OmegaConf's grammar errors
-        raise EvalInputError(f"could not parse the arguments: {exc}") from None
-    merged = OmegaConf.to_container(OmegaConf.merge(defaults(EvalConfig), given))
+        with initialize(version_base="1.3", config_path=None):
+            composed = compose(config_name=EVAL_CONFIG_NAME, overrides=list(argv))
+    except HydraException as exc:  # a malformed override, an unknown key
+        raise EvalInputError(_hydra_problem(exc, argv)) from None
+    merged = OmegaConf.to_container(composed, resolve=True)
     errors: list[str] = []
     check_mapping(merged, EvalConfig, "", errors)
     if errors:
         raise EvalInputError(errors[0])
-    if (given.get("checkpoint") is None) == (given.get("run_id") is None):
+    if (merged["checkpoint"] is None) == (merged["run_id"] is None):
         raise EvalInputError("give exactly one of checkpoint=<folder or .ckpt> and run_id=<MLflow run id>")
-    task = EvalTask(**merged.pop("task"))
     mlflow = EvalMlflow(**merged.pop("mlflow"))
-    return EvalConfig(**merged, task=task, mlflow=mlflow)
+    return EvalConfig(**merged, mlflow=mlflow)
 
 
 def checkpoint_file(args: EvalConfig, uri: str, work: Path) -> Path:
@@ -147,10 +221,10 @@ def load(path: Path, args: EvalConfig) -> Loaded:
     cfg = trained_cfg.copy()
     if args.agent is not None and args.agent != cfg.agent.name:
         raise EvalInputError(f"agent={args.agent}: {path} holds a {cfg.agent.name} agent")
-    for key in TASK_KEYS_ALLOWED:
-        value = getattr(args.task, key)
+    for key, task_key in TASK_KEYS_ALLOWED:
+        value = getattr(args, key)
         if value is not None:
-            cfg.task[key] = value
+            cfg.task[task_key] = value
     last_eval = ckpt.get("last_eval")
     if args.last_eval:
         if not last_eval:
@@ -173,7 +247,7 @@ def build_agent(loaded: Loaded, env: Any, trained_env: Any) -> Any:
 
     if env.action_shape != trained_env.action_shape or env.observation_shape != trained_env.observation_shape:
         raise EvalInputError(
-            f"task.name={loaded.cfg.task.name}: action shape {env.action_shape} and observation shape "
+            f"task={loaded.cfg.task.name}: action shape {env.action_shape} and observation shape "
             f"{env.observation_shape}, but the agent was trained with {trained_env.action_shape} and "
             f"{trained_env.observation_shape}"
         )
@@ -268,6 +342,9 @@ def log_eval_run(
 
 def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else argv
+    if "--help" in argv or "-h" in argv:
+        print(help_text())
+        return
     try:
         args = parse(argv)
         result = evaluate(args, Path.cwd())

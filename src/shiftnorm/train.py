@@ -27,7 +27,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from shiftnorm.agents.execution import apply_execution
 from shiftnorm.agents.online import NonFiniteLossError, OnlineAgent
-from shiftnorm.config.compose import CONF_DIR
+from shiftnorm.config.compose import CONF_DIR, composition_problem
 from shiftnorm.config.keys import register as register_schema
 from shiftnorm.config.validate import ConfigError, validate
 from shiftnorm.data.eval_worker import EvalWorker
@@ -390,7 +390,7 @@ def main() -> None:
         if exc.code == 1 and isinstance(
             exc.__context__, (ConfigCompositionException, OverrideParseException)
         ):
-            _fail("Hydra could not compose the config (above); nothing was written")
+            _fail(composition_problem(str(exc.__context__)))
         raise
 
 

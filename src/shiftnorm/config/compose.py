@@ -6,6 +6,7 @@ tests can share one path and one compose call instead of each building their own
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -33,3 +34,20 @@ def compose_config(
         return compose(
             config_name=config_name, overrides=list(overrides or []), return_hydra_config=return_hydra_config
         )
+
+
+_NO_SUCH_OPTION = re.compile(r"Could not find '([\w/]+)/([^'/]+)'")
+
+
+def composition_problem(message: str) -> str:
+    """One line for a config Hydra could not compose (its exception's ``message``): for an unknown
+    choice of a config group (``task=not_a_task``), the bad choice and the ones there are."""
+    found = _NO_SUCH_OPTION.search(message)
+    if found:
+        group, choice = found.groups()
+        options = sorted(p.stem for p in (CONF_DIR / group).glob("*.yaml"))
+        if options:
+            noun = group.rsplit("/", 1)[-1]
+            choices = ", ".join(options)
+            return f"{group}={choice}: no such {noun}; choose one of {choices} (nothing was written)"
+    return "Hydra could not compose the config (above); nothing was written"

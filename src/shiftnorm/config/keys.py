@@ -66,6 +66,18 @@ def capped(cadence: int | str) -> str:
     return f"${{{AT_MOST}:{cadence},{BUDGET}}}"
 
 
+# The agents' default seed frames in a budget too short for them:
+# ${seed_frames_within:FRAMES,${task.num_train_frames},${task.action_repeat}} is FRAMES, or the
+# budget's first half (whole env steps) when that is less, so that a short run still updates.
+SEED_FRAMES_WITHIN = "seed_frames_within"
+
+
+def seed_frames_within(frames: int | str, budget: int | str, action_repeat: int | str) -> int:
+    """The seed frames a default of ``frames`` gives in a budget of ``budget`` frames."""
+    half = int(budget) // 2 // int(action_repeat) * int(action_repeat)
+    return min(int(frames), half)
+
+
 # A run's name: ${cell_name:${agent.name},${task.name},${seed}}
 CELL_NAME = "cell_name"
 # Overrides that do not change what a cell trains, so not part of its name: where it logs and resumes.
@@ -117,6 +129,8 @@ def register_resolvers() -> None:
         OmegaConf.register_new_resolver(STEPS_TO_FRAMES, lambda steps, repeat: int(steps) * int(repeat))
     if not OmegaConf.has_resolver(AT_MOST):
         OmegaConf.register_new_resolver(AT_MOST, lambda cadence, budget: min(int(cadence), int(budget)))
+    if not OmegaConf.has_resolver(SEED_FRAMES_WITHIN):
+        OmegaConf.register_new_resolver(SEED_FRAMES_WITHIN, seed_frames_within)
     if not OmegaConf.has_resolver(CELL_NAME):
         OmegaConf.register_new_resolver(CELL_NAME, cell_name)
 

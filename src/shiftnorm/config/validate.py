@@ -5,8 +5,9 @@ prints them and exits with code 2. Types, defaults and ranges come from one plac
 ``shiftnorm.config.keys``; an agent's ``model`` block is checked against the ``__init__`` annotations of
 the class its ``_target_`` names (ranges: ``schema.MODEL_RANGES``), so a new agent needs no entry
 here. Then come the constraints between keys, and the checks of values whose effect would otherwise
-show only later: a first update that could not draw a batch, a replay larger than the memory there
-is, an evaluation, checkpoint or log cadence that would never trigger.
+show only later: a first update that could not draw a batch, a replay or a batch larger than the
+memory there is (``shiftnorm.config.memory``), an evaluation, checkpoint or log cadence that would
+never trigger.
 """
 
 from __future__ import annotations
@@ -17,12 +18,12 @@ import inspect
 import math
 import types
 import typing
-from pathlib import Path
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
 from shiftnorm.config.keys import MODEL_MAPPINGS, MODEL_RANGES, Allowed, TrainConfig
+from shiftnorm.config.memory import check_batch_memory, check_replay_memory
 from shiftnorm.paper import DMC_EPISODE_FRAMES
 
 
@@ -240,51 +241,6 @@ def _check_first_update(cfg: dict[str, Any], repeat: int, errors: list[str]) -> 
         )
 
 
-def available_memory(frames_on: str, accelerator: str) -> tuple[int, str] | None:
-    """Bytes free where the replay's frames will live, and a name for that place (None: unknown)."""
-    if frames_on == "device" and accelerator in ("auto", "gpu", "cuda"):
-        import torch
-
-        if torch.cuda.is_available():
-            return torch.cuda.mem_get_info()[0], "the GPU"
-    free = None
-    try:
-        for line in Path("/proc/meminfo").read_text().splitlines():
-            if line.startswith("MemAvailable:"):
-                free = int(line.split()[1]) * 1024
-    except OSError:
-        return None
-    try:  # a cgroup v2 limit (SLURM --mem, docker --memory) is what the job may really use
-        limit = Path("/sys/fs/cgroup/memory.max").read_text().strip()
-        if limit != "max":
-            used = int(Path("/sys/fs/cgroup/memory.current").read_text())
-            free = min(free, int(limit) - used) if free is not None else int(limit) - used
-    except (OSError, ValueError):
-        pass
-    return (free, "this machine") if free is not None else None
-
-
-def _check_replay_memory(cfg: dict[str, Any], repeat: int, errors: list[str]) -> None:
-    """The frames the run will store (capacity, or the whole budget if smaller) must fit in memory."""
-    capacity, size = cfg["agent"]["replay"].get("capacity"), cfg["env"].get("image_size")
-    budget = cfg["task"].get("num_train_frames")
-    if not _ints(capacity, size, budget) or capacity <= 0:
-        return
-    steps = budget // repeat
-    stored = min(capacity, steps + math.ceil(steps / max(DMC_EPISODE_FRAMES // repeat, 1)))  # + resets
-    frame_bytes = 3 * size * size
-    perf, trainer = cfg.get("perf", {}), cfg.get("trainer", {})
-    free = available_memory(str(perf.get("replay_frames")), str(trainer.get("accelerator")))
-    if free is None or stored * frame_bytes <= free[0]:
-        return
-    gib = 2**30
-    errors.append(
-        f"agent.replay.capacity={capacity}: the replay's frames would take {stored * frame_bytes / gib:.1f} "
-        f"GiB ({stored} steps x 3x{size}x{size} bytes) but {free[1]} has {free[0] / gib:.1f} GiB free; "
-        f"allowed: at most {free[0] // frame_bytes} steps at env.image_size={size}"
-    )
-
-
 def _check_task(task: dict[str, Any], errors: list[str]) -> None:
     name = task.get("name")
     if not isinstance(name, str):
@@ -315,7 +271,8 @@ def _check_cross(cfg: dict[str, Any], errors: list[str], on_this_machine: bool) 
         _check_units(cfg, repeat, errors)
         _check_first_update(cfg, repeat, errors)
         if on_this_machine and isinstance(cfg.get("env"), dict):
-            _check_replay_memory(cfg, repeat, errors)
+            check_replay_memory(cfg, repeat, errors)
+            check_batch_memory(cfg, errors)
     _check_budget(cfg, errors)
     _check_task(task, errors)
 
