@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The reproduction pipeline end to end, as the README tells users to run it: `dvc exp run -S
+# The reproduction pipeline end to end, as docs/pipeline.md tells users to run it: `dvc exp run -S
 # profile=<committed profile>` (DVC composes params.yaml from conf/), then the checks a user would
 # make: the report's files and figures exist, `dvc exp show`, `dvc metrics show` and `dvc plots show`
 # work on the outputs, `dvc repro` then has nothing to do, and an edit of a report-only file marks

@@ -73,8 +73,8 @@ phase "uninterrupted reference run and comparison"
 shiftnorm-pipeline export --tracking-uri "$MLFLOW_URI" --experiment shiftnorm | tee export.log
 grep -q "^exported 4 runs" export.log || { echo "cluster-smoke: FAILED: the export did not find 4 runs" >&2; exit 1; }
 # the train stages' outputs were made on the cluster, not by dvc: record them as those stages' results
-mapfile -t stages < <(dvc status --json | python -c "import json, sys; print('\n'.join(s for s in json.load(sys.stdin) if s.startswith('train')))")
-dvc commit --force "${stages[@]}" >/dev/null
+# (`train`: every cell of the foreach group, as the README's recipe 4 writes it)
+dvc commit --force train >/dev/null
 dvc repro report | tee repro.log
 if grep "Running stage" repro.log | grep -v "'report'"; then
     echo "cluster-smoke: FAILED: dvc repro re-ran a train stage after the export" >&2; exit 1

@@ -289,7 +289,8 @@ def train_cell(params_path: Path, agent: str, task: str, seed: int, launch_dir: 
     return outcome.exit_code
 
 
-def main(argv: list[str] | None = None) -> None:
+def build_parser() -> argparse.ArgumentParser:
+    """``shiftnorm-pipeline``'s arguments (the docs' commands are parsed with it in the tests)."""
     parser = argparse.ArgumentParser(prog="shiftnorm-pipeline", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     p_train = sub.add_parser("train", help="train one cell of the profile grid and write its stage outputs")
@@ -312,7 +313,11 @@ def main(argv: list[str] | None = None) -> None:
     )
     p_params.add_argument("--out", type=Path, default=Path("params.yaml"))
     p_params.add_argument("overrides", nargs="*", help="Hydra overrides, e.g. profile=paper")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO, stream=sys.stdout, format="[%(asctime)s][%(name)s] %(message)s")
     try:
         if args.command == "params":
