@@ -5,7 +5,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 ARGS ?=
 
-.PHONY: lock install train test test-fast lint format bench params repro report docker-smoke cluster-smoke learn-check video-ui-check mutation clean
+.PHONY: lock install train test test-fast lint format bench params repro report docker-smoke docker-gpu-build cluster-smoke learn-check video-ui-check mutation clean
 
 # Exactly the locked versions (requirements/cpu-dev.txt, hashes checked), then the project itself.
 $(BIN)/shiftnorm-train: pyproject.toml requirements/cpu-dev.txt
@@ -72,6 +72,11 @@ report: install
 # Build the Docker image and train in it as the non-root user (exit 77: no Docker daemon here). ARGS: extra Hydra overrides
 docker-smoke:
 	bash scripts/docker_smoke.sh $(ARGS)
+
+# The CUDA image (VARIANT=cuda) built from requirements/cuda.txt on the local Debian base, then checked
+# inside without a GPU: CUDA/cuDNN versions, the lock, EGL (docs/docker.md; downloads ~3 GB; not in CI)
+docker-gpu-build: install
+	bash scripts/docker_gpu_build.sh
 
 # The grid's whole path on real engines: a single-node Slurm and a PostgreSQL-backed MLflow server
 # (apt-installed where missing; needs root), the cluster_smoke grid through hydra/launcher=slurm with one

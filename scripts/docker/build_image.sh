@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Step 5 of the Docker smoke: docker build of ./Dockerfile (CPU variant) on $BASE, tagged
+# Step 5 of the Docker smoke: docker build of ./Dockerfile ($VARIANT, default cpu) on $BASE, tagged
 # $SHIFTNORM_DOCKER_IMAGE, from a copy of the files the image takes (see .dockerignore) with the
 # wheelhouse hard-linked into docker/wheels/: the checkout itself is never written to. The image is
 # labelled with the checkout's HEAD (GIT_COMMIT), which MLflow's git_commit tag then carries.
@@ -25,7 +25,9 @@ find "$CTX/docker/wheels" -mindepth 1 ! -name .gitignore -exec rm -rf {} +
 if [ "${SHIFTNORM_DOCKER_WHEELS:-1}" != 0 ]; then
     cp -al "$WHEELS"/*.whl "$CTX/docker/wheels/" 2>/dev/null || cp -a "$WHEELS"/*.whl "$CTX/docker/wheels/"
 fi
-build_args=(--build-arg "CPU_BASE_IMAGE=$BASE")
+# VARIANT=cuda (scripts/docker_gpu_build.sh): the CUDA variant on the same local base, PyPI's CUDA torch
+VARIANT=${VARIANT:-cpu}
+build_args=(--build-arg "VARIANT=$VARIANT" --build-arg "CPU_BASE_IMAGE=$BASE" --build-arg "CUDA_BASE_IMAGE=$BASE")
 [ "${SHIFTNORM_DOCKER_WHEELS:-1}" != 0 ] && build_args+=(--build-arg TORCH_INDEX_URL=)
 commit=$(git -C "$REPO" rev-parse HEAD 2>/dev/null || echo unknown)
 state_set GIT_COMMIT "$commit"

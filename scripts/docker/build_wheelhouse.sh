@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Step 4 of the Docker smoke: a wheelhouse in $SHIFTNORM_DOCKER_CACHE/wheels for an offline image
-# build: requirements/cpu.txt (the lock the Dockerfile installs; hashes checked on download) and the
+# build (wheels-cuda for VARIANT=cuda, from requirements/cuda.txt): requirements/cpu.txt (the lock the Dockerfile installs; hashes checked on download) and the
 # build backend of the project's install, fetched and built by the host's pip, which takes this
 # machine's local CPU torch (pip inside the build cannot reach PyPI here).
 # Reused while the requirements, the Python and pip are unchanged (a key file in the wheelhouse).
@@ -24,7 +24,7 @@ fi
     die "$PY is not Python 3.11, the image's Python (set SHIFTNORM_PYTHON)"
 # the image's dependencies are the CPU lock (exact versions; pip checks each download's hash), plus
 # the build backend of the project's own install
-lock=$REPO/requirements/cpu.txt
+lock=$REPO/requirements/${VARIANT:-cpu}.txt  # VARIANT=cuda: PyPI's CUDA torch and its NVIDIA wheels
 [ -f "$lock" ] || die "no $lock (make lock)"
 key=$( (
     cat "$lock"
@@ -44,9 +44,9 @@ if ! { "$PY" -m pip wheel --quiet -w "$WHEELS.tmp" --require-hashes -r "$lock" &
     die "pip wheel failed (log: $LOGS/wheels.log)"
 fi
 torch_whl=$(cd "$WHEELS.tmp" && ls torch-*.whl 2>/dev/null | head -n 1)
-case "$torch_whl" in
-    *+cpu*) ;;
-    *) die "the wheelhouse's torch is not a CPU build ('$torch_whl'): the host pip must find the local CPU wheel" ;;
+case "${VARIANT:-cpu}:$torch_whl" in
+    cpu:*+cpu* | cuda:torch-*) ;;
+    cpu:*) die "the wheelhouse's torch is not a CPU build ('$torch_whl'): the host pip must find the local CPU wheel" ;;
 esac
 # The key goes in last and the folder is swapped in whole: a wheelhouse without its key (an
 # interrupted build) is never taken for a cached one.

@@ -21,7 +21,7 @@ IMAGE=${SHIFTNORM_DOCKER_IMAGE:-shiftnorm:smoke}
 LOCAL_BASE=local/shiftnorm-bookworm-minbase
 SUITE=bookworm
 TARBALL=$CACHE/$SUITE-minbase.tar
-WHEELS=$CACHE/wheels
+WHEELS=$CACHE/wheels$([ "${VARIANT:-cpu}" = cpu ] || echo "-${VARIANT}")  # one wheelhouse per image variant
 LOGS=$CACHE/logs
 mkdir -p "$CACHE" "$LOGS"
 

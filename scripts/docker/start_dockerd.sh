@@ -67,6 +67,6 @@ if ! daemon_answers; then
     show_log "$LOGS/dockerd.log" 20
     skip "could not start dockerd (log: $LOGS/dockerd.log)"
 fi
-where="data root $DAEMON_ROOT/data$([ "$TMPFS_ROOT" = 1 ] && echo ' (tmpfs)')"
+where="data root $DAEMON_ROOT/data$([ "$TMPFS_ROOT" = 1 ] && echo ' (tmpfs)' || true)"  # (|| true: set -e would end the script here without a tmpfs)
 log "started dockerd pid $DAEMON_PID, $where, $DOCKER_HOST"
 note "(private dockerd pid $DAEMON_PID, $where)"
