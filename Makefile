@@ -5,7 +5,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 ARGS ?=
 
-.PHONY: lock install train test test-fast lint format bench params repro report docker-smoke docker-gpu-build cluster-smoke learn-check video-ui-check mutation clean
+.PHONY: lock install train test test-fast lint format bench params repro report docker-smoke docker-gpu-build fresh-machine-check cluster-smoke learn-check video-ui-check mutation clean
 
 # Exactly the locked versions (requirements/cpu-dev.txt, hashes checked), then the project itself.
 $(BIN)/shiftnorm-train: pyproject.toml requirements/cpu-dev.txt
@@ -77,6 +77,11 @@ docker-smoke:
 # inside without a GPU: CUDA/cuDNN versions, the lock, EGL (docs/docker.md; downloads ~3 GB; not in CI)
 docker-gpu-build: install
 	bash scripts/docker_gpu_build.sh
+
+# The README followed word for word on a fresh Debian (its apt line, git clone, make train, make
+# test-fast) in a container of the Docker smoke's bare base (~10 min; not in CI)
+fresh-machine-check:
+	bash scripts/fresh_machine_check.sh
 
 # The grid's whole path on real engines: a single-node Slurm and a PostgreSQL-backed MLflow server
 # (apt-installed where missing; needs root), the cluster_smoke grid through hydra/launcher=slurm with one

@@ -81,6 +81,7 @@ LONGEST_FIRST = [
     "test_eval_videos.py",
     "test_gpu_check.py",
     "test_train_e2e.py",
+    "test_readme_recipes.py",
     "test_pipeline.py",
     "test_learning_check.py",
     "test_mlflow_server.py",
