@@ -105,7 +105,8 @@ STEPS = sorted((SCRIPTS / "docker").glob("*.sh"))
 
 def test_smoke_scripts_parse_and_are_strict():
     assert STEPS, "no scripts in scripts/docker/"
-    for script in [SCRIPTS / "docker_smoke.sh", *STEPS]:
+    orchestrators = ["docker_smoke.sh", "docker_gpu_build.sh", "fresh_machine_check.sh"]
+    for script in [*(SCRIPTS / name for name in orchestrators), *STEPS]:
         subprocess.run(["bash", "-n", str(script)], check=True)
         lines = script.read_text().splitlines()
         assert lines[1].startswith("# ") or lines[0].startswith("# "), f"{script.name}: no header comment"
@@ -114,10 +115,13 @@ def test_smoke_scripts_parse_and_are_strict():
 
 def test_smoke_orchestrator_runs_every_step():
     # docker_smoke.sh is the short orchestrator CI calls; each step is its own script (lib.sh is
-    # sourced by all of them, stop_dockerd.sh runs from the EXIT trap).
+    # sourced by all of them, stop_dockerd.sh runs from the EXIT trap). The CUDA image's checks are
+    # run by its own orchestrator, docker_gpu_build.sh (make docker-gpu-build).
     text = (SCRIPTS / "docker_smoke.sh").read_text()
+    gpu = (SCRIPTS / "docker_gpu_build.sh").read_text()
     for step in STEPS:
-        assert step.name in text, f"docker_smoke.sh does not run {step.name}"
+        runner = gpu if step.name == "check_gpu_image.sh" else text
+        assert step.name in runner, f"no orchestrator runs {step.name}"
         if step.name != "lib.sh":
             assert os.access(step, os.X_OK), f"{step.name} is not executable"
     assert "trap cleanup EXIT" in text and "stop_dockerd.sh" in text.split("cleanup() {", 1)[1]
@@ -132,6 +136,7 @@ def test_smoke_host_checks_use_the_mlflow_client():
     checks = (ROOT / "tests" / "test_docker_smoke_outputs.py").read_text()
     assert "MlflowClient" in checks and "pytest.mark.docker" in checks
     assert "eval/episode_reward" in checks and "FINISHED" in checks and "git_commit" in checks
-    for script in [SCRIPTS / "docker_smoke.sh", *STEPS]:
+    orchestrators = ["docker_smoke.sh", "docker_gpu_build.sh", "fresh_machine_check.sh"]
+    for script in [*(SCRIPTS / name for name in orchestrators), *STEPS]:
         assert "sqlite3" not in script.read_text(), script.name
     assert "docker:" in (ROOT / "pyproject.toml").read_text()  # the marker is registered
