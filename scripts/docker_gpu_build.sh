@@ -34,17 +34,7 @@ phase() { # name, script, args...
     source "$SMOKE_STATE"
     log "   $name: $(($(date +%s) - t0))s $NOTE"
 }
-# shellcheck disable=SC2317,SC2329  # (invoked by the EXIT trap)
-cleanup() {
-    local rc=$?
-    set +e
-    bash "$STEPS/stop_dockerd.sh" "$SMOKE_STATE"
-    rm -f "$SMOKE_STATE"
-    exit "$rc"
-}
-trap cleanup EXIT
-trap 'exit 130' INT
-trap 'exit 143' TERM
+stop_daemon_at_exit
 
 phase "tools" install_tools.sh
 phase "daemon" start_dockerd.sh

@@ -11,15 +11,7 @@ STEPS=$(cd "$(dirname "${BASH_SOURCE[0]}")/docker" && pwd)
 source "$STEPS/lib.sh"
 SMOKE_STATE=$(mktemp "${TMPDIR:-/tmp}/shiftnorm-fresh-state.XXXXXX")
 export SMOKE_STATE
-# shellcheck disable=SC2317,SC2329  # (invoked by the EXIT trap)
-cleanup() {
-    local rc=$?
-    set +e
-    bash "$STEPS/stop_dockerd.sh" "$SMOKE_STATE"
-    rm -f "$SMOKE_STATE"
-    exit "$rc"
-}
-trap cleanup EXIT
+stop_daemon_at_exit
 bash "$STEPS/start_dockerd.sh"
 # shellcheck source=/dev/null
 source "$SMOKE_STATE"

@@ -90,3 +90,12 @@ image_user() {
     [ "$IMAGE_GID" != "$user" ] || IMAGE_GID=$IMAGE_UID
     case "$IMAGE_UID" in '' | 0 | root) die "the image's user is '$user', not a non-root uid" ;; esac
 }
+
+# The EXIT/INT/TERM traps of an orchestrator that only needs its daemon stopped and its state file
+# removed at the end, however it ends (docker_gpu_build.sh, fresh_machine_check.sh).
+stop_daemon_at_exit() {
+    # shellcheck disable=SC2154  # (rc is set inside the trap)
+    trap 'rc=$?; set +e; bash "$REPO/scripts/docker/stop_dockerd.sh" "$SMOKE_STATE"; rm -f "$SMOKE_STATE"; exit "$rc"' EXIT
+    trap 'exit 130' INT
+    trap 'exit 143' TERM
+}
