@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # What `make install` and `make train` need from the system before pip runs: Python >= 3.10 with venv
-# (Debian's python3 has no venv or pip without python3-venv) and the headless EGL/OpenGL libraries
+# (Debian's python3 has no venv or pip without python3-venv), g++ (torch.compile on a CPU) and the headless EGL/OpenGL libraries
 # MuJoCo renders with (libglvnd + Mesa's software renderer). Prints what is missing and the one apt
 # line that installs it, and exits 2; silent and 0 when all is there.
 # Settings: PYTHON (python3), LDCONFIG (ldconfig: the library cache to read), SHIFTNORM_SKIP_PREREQS=1
@@ -9,7 +9,7 @@ set -uo pipefail
 [ "${SHIFTNORM_SKIP_PREREQS:-0}" = 1 ] && exit 0
 PY=${PYTHON:-python3}
 LDCONFIG=${LDCONFIG:-$(command -v ldconfig || echo /sbin/ldconfig)}
-APT_LINE="sudo apt-get install -y python3 python3-venv libegl1 libgl1-mesa-dri libopengl0 make git"
+APT_LINE="sudo apt-get install -y python3 python3-venv libegl1 libgl1-mesa-dri libopengl0 g++ make git"
 missing=()
 
 if ! command -v "$PY" >/dev/null 2>&1; then
@@ -19,6 +19,8 @@ elif ! "$PY" -c 'import sys; sys.exit(sys.version_info < (3, 10))' 2>/dev/null; 
 elif ! "$PY" -c 'import ensurepip, venv' 2>/dev/null; then
     missing+=("Python's venv with pip (python3-venv)")
 fi
+# torch.compile on a CPU (perf.compile=true, preset=gpu's toy runs, make test) compiles C++ with g++
+command -v "${CXX:-g++}" >/dev/null 2>&1 || missing+=("a C++ compiler for torch.compile on the CPU (g++)")
 libs=$("$LDCONFIG" -p 2>/dev/null || true)
 for lib in libEGL.so.1:libegl1 libOpenGL.so.0:libopengl0 libEGL_mesa.so.0:libegl-mesa0; do
     name=${lib%%:*}

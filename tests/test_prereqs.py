@@ -12,7 +12,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "scripts" / "check_prereqs.sh"
-APT_LINE = "sudo apt-get install -y python3 python3-venv libegl1 libgl1-mesa-dri libopengl0 make git"
+APT_LINE = "sudo apt-get install -y python3 python3-venv libegl1 libgl1-mesa-dri libopengl0 g++ make git"
 
 
 def _run(tmp_path: Path, **env: str) -> subprocess.CompletedProcess:
@@ -40,6 +40,11 @@ def test_missing_libraries_are_named_with_the_apt_line(tmp_path):
     assert first.startswith("shiftnorm: missing system prerequisites: libEGL.so.1 (libegl1); ")
     assert "libOpenGL.so.0 (libopengl0)" in first and "libEGL_mesa.so.0 (libegl-mesa0)" in first
     assert second == f"shiftnorm: on Debian/Ubuntu install them with: {APT_LINE}"
+    no_compiler = _run(tmp_path, PYTHON=sys.executable, CXX=str(tmp_path / "no-such-g++"))
+    assert (
+        no_compiler.returncode == 2
+        and "a C++ compiler for torch.compile on the CPU (g++)" in no_compiler.stderr
+    )
     assert _run(tmp_path, LDCONFIG=str(empty_cache), SHIFTNORM_SKIP_PREREQS="1").returncode == 0
 
 
