@@ -9,7 +9,7 @@ set -uo pipefail
 [ "${SHIFTNORM_SKIP_PREREQS:-0}" = 1 ] && exit 0
 PY=${PYTHON:-python3}
 LDCONFIG=${LDCONFIG:-$(command -v ldconfig || echo /sbin/ldconfig)}
-APT_LINE="sudo apt-get install -y python3 python3-venv libegl1 libgl1-mesa-dri libopengl0 g++ make git"
+APT_LINE="sudo apt-get install -y python3 python3-venv python3-dev libegl1 libgl1-mesa-dri libopengl0 g++ make git"
 missing=()
 
 if ! command -v "$PY" >/dev/null 2>&1; then
@@ -18,6 +18,10 @@ elif ! "$PY" -c 'import sys; sys.exit(sys.version_info < (3, 10))' 2>/dev/null; 
     missing+=("Python >= 3.10 ($PY is $("$PY" -c 'import platform; print(platform.python_version())'))")
 elif ! "$PY" -c 'import ensurepip, venv' 2>/dev/null; then
     missing+=("Python's venv with pip (python3-venv)")
+fi
+# torch.compile's C++ on a CPU includes Python.h
+if command -v "$PY" >/dev/null 2>&1 && ! "$PY" -c 'import os, sys, sysconfig; sys.exit(not os.path.isfile(os.path.join(sysconfig.get_paths()["include"], "Python.h")))' 2>/dev/null; then
+    missing+=("Python's headers for torch.compile on the CPU (python3-dev)")
 fi
 # torch.compile on a CPU (perf.compile=true, preset=gpu's toy runs, make test) compiles C++ with g++
 command -v "${CXX:-g++}" >/dev/null 2>&1 || missing+=("a C++ compiler for torch.compile on the CPU (g++)")

@@ -12,7 +12,9 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "scripts" / "check_prereqs.sh"
-APT_LINE = "sudo apt-get install -y python3 python3-venv libegl1 libgl1-mesa-dri libopengl0 g++ make git"
+APT_LINE = (
+    "sudo apt-get install -y python3 python3-venv python3-dev libegl1 libgl1-mesa-dri libopengl0 g++ make git"
+)
 
 
 def _run(tmp_path: Path, **env: str) -> subprocess.CompletedProcess:
