@@ -20,7 +20,8 @@ FLOAT_BYTES = 4  # an update's activations are float32 at least (bf16 autocast k
 ENCODER_CHANNELS, ENCODER_LAYERS = 32, 4
 
 
-def _is_int(value: Any) -> bool:
+def is_int(value: Any) -> bool:
+    """An integer config value (true/false is not one here); validate.py uses it too."""
     return isinstance(value, int) and not isinstance(value, bool)
 
 
@@ -69,7 +70,7 @@ def check_replay_memory(cfg: dict[str, Any], repeat: int, errors: list[str]) -> 
     """The frames the run will store (capacity, or the whole budget if smaller) must fit in memory."""
     capacity, size = cfg["agent"]["replay"].get("capacity"), cfg["env"].get("image_size")
     budget = cfg["task"].get("num_train_frames")
-    if not all(_is_int(v) for v in (capacity, size, budget)) or capacity <= 0:
+    if not all(is_int(v) for v in (capacity, size, budget)) or capacity <= 0:
         return
     steps = budget // repeat
     stored = min(capacity, steps + math.ceil(steps / max(DMC_EPISODE_FRAMES // repeat, 1)))  # + resets
@@ -90,7 +91,7 @@ def check_batch_memory(cfg: dict[str, Any], errors: list[str]) -> None:
     """One update's batch must fit where the update runs (the GPU, else this machine)."""
     batch, env = cfg["agent"]["replay"].get("batch_size"), cfg["env"]
     size, stack = env.get("image_size"), env.get("frame_stack")
-    if not (_is_int(batch) and _is_int(size) and _is_int(stack)) or batch <= 0 or size < 16 or stack <= 0:
+    if not (is_int(batch) and is_int(size) and is_int(stack)) or batch <= 0 or size < 16 or stack <= 0:
         return
     free = available_memory("device", str(cfg.get("trainer", {}).get("accelerator")))
     per_sample = batch_bytes_per_sample(size, stack)

@@ -24,6 +24,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from shiftnorm.config.keys import MODEL_MAPPINGS, MODEL_RANGES, Allowed, TrainConfig
 from shiftnorm.config.memory import check_batch_memory, check_replay_memory
+from shiftnorm.config.memory import is_int as _is_int
 from shiftnorm.paper import DMC_EPISODE_FRAMES
 
 
@@ -33,10 +34,6 @@ class ConfigError(ValueError):
     def __init__(self, errors: list[str]) -> None:
         super().__init__("\n".join(errors))
         self.errors = errors
-
-
-def _is_int(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)  # true/false is not an integer here
 
 
 def type_ok(value: Any, annotation: Any) -> bool:
