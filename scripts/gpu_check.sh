@@ -42,7 +42,8 @@ if [ "$DRY" = 1 ]; then
     # toy sizes: the same code path, nothing comparable to the paper
     TRAIN_ARGS=(env.image_size=32 agent.replay.batch_size=8 agent.loop.num_seed_frames=200
         agent.model.hidden_dim=32 agent.model.feature_dim=8 eval_every_frames=200 num_eval_episodes=1
-        log_every_frames=100)
+        log_every_frames=100 env.render.shadows=false env.render.reflections=false
+        env.render.multisampling=false)  # cheap pixels: 4 ms a step at 32 px, 22 with every effect on
 else
     TOTAL_S=${GPU_CHECK_SECONDS:-560}
     BENCH_S=${GPU_CHECK_BENCH_SECONDS:-170}

@@ -31,6 +31,11 @@ TINY = [
 ]
 
 
+# Cheaper still, for system tests whose subject is not the 84 px network (servers, resume, recipes):
+# 48 px images halve a tiny DrQ-v2 run (its 84 px updates cost most of it).
+SMALL_PIXELS = ["env.image_size=48", "env.render.skybox=false"]
+
+
 @pytest.fixture
 def tiny_cfg() -> DictConfig:
     return compose_config(TINY)
@@ -59,8 +64,10 @@ def tiny_run(launch: Path, overrides: list[str]):
     return cfg, outcome, mlflow.MlflowClient(f"sqlite:///{launch}/mlflow.db")
 
 
-# The finished tiny DrQ-v2 run several modules read (test_train_e2e, test_eval_videos): evaluations
-# at frames 0 and 1000, each recording a video at a larger render size than the env's pixels.
+# The finished tiny DrQ-v2 run several modules read (test_train_e2e, test_eval_videos,
+# test_concurrent_eval): evaluations at frames 0 and 1000, each recording a video at a larger render
+# size than the env's pixels. Those files run on one xdist worker (SharedRunScheduling), so that the
+# run is made once per test session, not once per worker.
 FINISHED_TINY = ["eval_every_frames=1000", "video.every_evals=1", "video.render_size=96"]
 
 
@@ -99,3 +106,25 @@ LONGEST_FIRST = [
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: in-file order kept
+
+
+# Files that read one session fixture's run: xdist hands them to one worker as one unit of work.
+SAME_WORKER = {
+    name: "finished_tiny_run"
+    for name in ("test_eval_videos.py", "test_train_e2e.py", "test_concurrent_eval.py")
+}
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_xdist_make_scheduler(config: pytest.Config, log):
+    """`--dist loadfile` (make test), with the files of SAME_WORKER as one scope."""
+    if config.getoption("dist") != "loadfile":
+        return None
+    from xdist.scheduler import LoadFileScheduling
+
+    class SharedRunScheduling(LoadFileScheduling):
+        def _split_scope(self, nodeid: str) -> str:
+            path = super()._split_scope(nodeid)
+            return SAME_WORKER.get(Path(path).name, path)
+
+    return SharedRunScheduling(config, log)

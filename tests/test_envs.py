@@ -106,7 +106,9 @@ def test_action_repeat_sums_rewards_of_raw_dm_control(action_repeat):
 
 
 def test_cartpole_episode_is_500_steps_of_1000_frames():
-    env = DMCPixels("cartpole_swingup", seed=0, action_repeat=2)
+    # cheap pixels: the episode's length does not depend on the effects (a step costs 5 ms, not 33)
+    cheap = RenderEffects(shadows=False, reflections=False, multisampling=False)
+    env = DMCPixels("cartpole_swingup", seed=0, action_repeat=2, render=cheap)
     ts = env.reset()
     zero = np.zeros(env.action_shape, dtype=np.float32)
     lasts = []

@@ -13,7 +13,7 @@ from pathlib import Path
 import mlflow
 import pytest
 
-from .conftest import TINY
+from .conftest import SMALL_PIXELS, TINY
 
 pytestmark = pytest.mark.system  # an MLflow server and two trainings
 
@@ -66,7 +66,13 @@ def test_two_concurrent_trainings_arrive_whole_on_one_server(server, tmp_path):
     launch.mkdir()
     env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
     env.update(MUJOCO_GL="egl", OMP_NUM_THREADS="1")
-    common = [str(BIN / "shiftnorm-train"), *TINY, "resume=never", "mlflow.experiment_name=shared"]
+    common = [
+        str(BIN / "shiftnorm-train"),
+        *TINY,
+        *SMALL_PIXELS,
+        "resume=never",
+        "mlflow.experiment_name=shared",
+    ]
     # one run names the server in its config, the other through the environment variable
     procs = [
         subprocess.Popen([*common, "seed=1", f"mlflow.tracking_uri={uri}"], cwd=launch, env=env,

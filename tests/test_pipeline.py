@@ -94,7 +94,11 @@ TINY_TRAIN = {
     "num_eval_episodes": 1,
     "log_every_frames": 100,
     "checkpoint": {"every_frames": 0},  # only on a stop (the default 100k would never trigger)
-    "env": {"render": {"shadows": False, "reflections": False, "multisampling": False}},  # CHEAP_PIXELS
+    # CHEAP_PIXELS and SMALL_PIXELS (conftest): the cell's outputs are tested, not the 84 px network
+    "env": {
+        "image_size": 48,
+        "render": {"shadows": False, "reflections": False, "skybox": False, "multisampling": False},
+    },
 }
 
 

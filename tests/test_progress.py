@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from shiftnorm.data.stream import OnlineStream
-from shiftnorm.envs.dmc import DMCPixels
+from shiftnorm.envs.dmc import DMCPixels, RenderEffects
 from shiftnorm.replay.sampler import NStepSampler
 from shiftnorm.replay.storage import FrameRingStorage
 from shiftnorm.runtime.progress import FrameProgressBar, summary_line
@@ -21,8 +21,11 @@ def _zero_policy(obs, env_step, eval_mode):
 
 
 def _stream(num_seed_frames: int) -> OnlineStream:
-    env = DMCPixels("cartpole_swingup", seed=0, action_repeat=2, image_size=32)
-    eval_env = DMCPixels("cartpole_swingup", seed=1, action_repeat=2, image_size=32)
+    cheap = RenderEffects(
+        shadows=False, reflections=False, multisampling=False
+    )  # the bar is tested, not pixels
+    env = DMCPixels("cartpole_swingup", seed=0, action_repeat=2, image_size=32, render=cheap)
+    eval_env = DMCPixels("cartpole_swingup", seed=1, action_repeat=2, image_size=32, render=cheap)
     return OnlineStream(
         env,
         eval_env,

@@ -22,7 +22,7 @@ import pytest
 
 from shiftnorm.config.compose import compose_config
 from shiftnorm.config.validate import validate
-from tests.conftest import TINY
+from tests.conftest import SMALL_PIXELS, TINY
 
 BIN = Path(sys.executable).parent
 GPU_RECIPE = ["agent=shiftnorm", "task=walker_walk", "seed=1", "preset=gpu"]
@@ -119,6 +119,7 @@ def test_the_gpu_recipe_trains_at_toy_size_and_the_ui_serves_its_shift(tmp_path)
         *GPU_RECIPE,
         "trainer.accelerator=cpu",
         *TINY,
+        *SMALL_PIXELS,
         "task=cartpole_swingup",
     ]
     done = subprocess.run(train, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=900)

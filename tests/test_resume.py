@@ -24,7 +24,7 @@ from pathlib import Path
 import mlflow
 import pytest
 
-from tests.conftest import CHEAP_PIXELS
+from tests.conftest import CHEAP_PIXELS, SMALL_PIXELS
 
 pytestmark = pytest.mark.system  # every test runs shiftnorm-train as a process
 
@@ -42,6 +42,10 @@ TINY_CLI = [
     "log_every_frames=100",
     "checkpoint.every_frames=1000",
     "checkpoint.keep_last=2",
+    # cheaper pixels and fewer updates (exact resume does not depend on either): a run takes half the
+    # time of one at 84 px with an update every 2 steps (24 s against 47 alone on 2 cores)
+    "agent.loop.update_every_steps=4",
+    *SMALL_PIXELS,
     *CHEAP_PIXELS,
 ]
 

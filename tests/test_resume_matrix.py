@@ -37,18 +37,21 @@ from tests.test_resume import (
 pytestmark = pytest.mark.system  # every test runs shiftnorm-train as a process
 
 MATRIX_CLI = [
-    *[o for o in TINY_CLI if not o.startswith(("task.num_train_frames", "checkpoint.", "eval_every"))],
+    *[
+        o
+        for o in TINY_CLI
+        if not o.startswith(("task.num_train_frames", "checkpoint.", "eval_every", "agent.loop"))
+    ],
     "task.num_train_frames=3000",
     "eval_every_frames=3000",
     "checkpoint.every_frames=1000",
     "checkpoint.keep_last=1",
-    # cheaper pixels (the same in every segment): rendering is most of a tiny run's time
-    "agent.loop.update_every_steps=4",  # half DrQ-v2's updates: a chain still has ~600 to carry
-    "env.image_size=48",
-    "env.render.shadows=false",
-    "env.render.reflections=false",
-    "env.render.skybox=false",
-    "env.render.multisampling=false",
+    # half the renders (an episode is still 1000 frames, 250 steps) and ~320 updates in the 3000
+    # frames, the state each segment must carry. A block of update_every_steps steps must end on the
+    # episode end at frame 1000 (8 frames here), or the SIGTERM checkpoint cannot come there.
+    "task.action_repeat=4",
+    "agent.loop.num_seed_frames=400",
+    "agent.loop.update_every_steps=2",
 ]
 
 

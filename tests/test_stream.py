@@ -8,7 +8,7 @@ from torch.utils.data import DataLoader
 
 from shiftnorm.config.validate import min_seed_frames, steps_at_first_update
 from shiftnorm.data.stream import OnlineStream
-from shiftnorm.envs.dmc import DMCPixels
+from shiftnorm.envs.dmc import DMCPixels, RenderEffects
 from shiftnorm.replay.sampler import NStepSampler
 from shiftnorm.replay.storage import FrameRingStorage
 from shiftnorm.train import build
@@ -17,8 +17,10 @@ from shiftnorm.train import build
 def _stream(
     policy, *, action_repeat=2, update_every_steps=2, num_seed_frames=40, budget=10_000, eval_every=0, nstep=3
 ):
-    env = DMCPixels("cartpole_swingup", seed=0, action_repeat=action_repeat)
-    eval_env = DMCPixels("cartpole_swingup", seed=1, action_repeat=action_repeat)
+    # cheap pixels (~5 ms a step, 33 with every effect on): the schedule is tested, not the picture
+    cheap = RenderEffects(shadows=False, reflections=False, multisampling=False)
+    env = DMCPixels("cartpole_swingup", seed=0, action_repeat=action_repeat, render=cheap)
+    eval_env = DMCPixels("cartpole_swingup", seed=1, action_repeat=action_repeat, render=cheap)
     storage = FrameRingStorage(1000, (3, 84, 84), env.action_shape)
     return OnlineStream(
         env,

@@ -29,9 +29,14 @@ def sweep(cwd: Path, *overrides: str, env: dict[str, str] | None = None) -> subp
 
 
 def test_slurm_unreachable_is_one_line_before_anything_is_submitted(tmp_path):
-    # a configuration file that does not exist: no controller can be found, as on a machine without one
-    no_conf = {"SLURM_CONF": str(tmp_path / "none.conf")}
-    done = sweep(tmp_path, "hydra/launcher=slurm", "seed=1,2", env=no_conf)
+    # a controller that is down: a valid slurm.conf naming a port nothing listens on (sinfo gives up
+    # in ~9 s; a missing slurm.conf instead makes sinfo retry for 60 s, past the preflight's 30 s)
+    conf = tmp_path.parent / f"{tmp_path.name}-slurm.conf"  # outside tmp_path, which must stay empty
+    conf.write_text(
+        "ClusterName=nowhere\nSlurmctldHost=localhost(127.0.0.1)\nSlurmctldPort=9\n"
+        "NodeName=localhost CPUs=1\nPartitionName=debug Nodes=localhost Default=YES\n"
+    )
+    done = sweep(tmp_path, "hydra/launcher=slurm", "seed=1,2", env={"SLURM_CONF": str(conf)})
     assert done.returncode == 2, done.stderr[-2000:]
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("shiftnorm-train: Slurm is not reachable: "), lines
