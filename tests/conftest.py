@@ -82,13 +82,13 @@ def finished_tiny_run(tmp_path_factory):
 # The longest files first (measured with --durations on 2 cores), so that under `make test` (xdist,
 # a file per worker) the last file to start is a short one; the rest keep pytest's order.
 LONGEST_FIRST = [
+    "test_readme_recipes.py",  # its one test compiles (~2 min with a cold inductor cache)
     "test_resume_matrix.py",
     "test_fast_modes.py",
     "test_resume.py",
     "test_eval_videos.py",
     "test_gpu_check.py",
     "test_train_e2e.py",
-    "test_readme_recipes.py",
     "test_pipeline.py",
     "test_learning_check.py",
     "test_mlflow_server.py",

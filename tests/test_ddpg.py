@@ -14,7 +14,7 @@ from shiftnorm.runtime.tracking import flatten
 from shiftnorm.train import CONF_DIR
 
 from .agent_harness import fit_on, random_batch
-from .conftest import TINY, compose_config, tiny_run
+from .conftest import SMALL_PIXELS, TINY, compose_config, tiny_run
 
 OBS = (9, 84, 84)
 
@@ -81,7 +81,7 @@ def test_ddpg_config_composes_on_every_task(task):
 
 @pytest.fixture(scope="module")
 def ddpg_run(tmp_path_factory):
-    return tiny_run(tmp_path_factory.mktemp("ddpg"), ["agent=ddpg", "eval_every_frames=1000"])
+    return tiny_run(tmp_path_factory.mktemp("ddpg"), ["agent=ddpg", "eval_every_frames=1000", *SMALL_PIXELS])
 
 
 @pytest.mark.system

@@ -12,7 +12,7 @@ from shiftnorm.agents.sac import SAC, tanh_gaussian_log_prob, tanh_gaussian_samp
 from shiftnorm.train import CONF_DIR
 
 from .agent_harness import fit_on, random_batch
-from .conftest import TINY, compose_config, tiny_run
+from .conftest import SMALL_PIXELS, TINY, compose_config, tiny_run
 
 SMALL_OBS = (9, 16, 16)  # square, 3 stacked RGB frames; the conv encoder gives 32 features
 
@@ -231,7 +231,7 @@ def test_sac_config_composes_on_every_task(task):
 @pytest.fixture(scope="module")
 def sac_run(tmp_path_factory):
     # SAC updates every env step: from frame 700 on it makes the 150 updates of DrQ-v2's tiny run
-    overrides = ["agent=sac", "agent.loop.num_seed_frames=700", "eval_every_frames=1000"]
+    overrides = ["agent=sac", "agent.loop.num_seed_frames=700", "eval_every_frames=1000", *SMALL_PIXELS]
     return tiny_run(tmp_path_factory.mktemp("sac"), overrides)
 
 

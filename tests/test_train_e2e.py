@@ -11,7 +11,7 @@ from shiftnorm.agents.drqv2 import DrQV2
 from shiftnorm.agents.shiftnorm import ShiftNorm
 from shiftnorm.train import train
 
-from .conftest import TINY, compose_config
+from .conftest import SMALL_PIXELS, TINY, compose_config
 
 pytestmark = pytest.mark.system  # real tiny training runs
 
@@ -105,7 +105,9 @@ def test_shiftnorm_run_logs_mu_sigma_series_that_move(in_tmp):
     moves by exactly aug_lr times its gradient, ||mu_t - mu_t-1|| = aug_lr * ||dJ/dmu_t|| (Adam
     would move it by ~aug_lr whatever the gradient). sigma = softplus(rho) steps on rho, so
     |sigma_t - sigma_t-1| <= aug_lr * ||dJ/dsigma_t|| (sigmoid(rho)^2 <= 1), up to float32 rounding."""
-    cfg = compose_config(["agent=shiftnorm", *TINY, "eval_every_frames=0", "log_every_frames=4"])
+    cfg = compose_config(
+        ["agent=shiftnorm", *TINY, *SMALL_PIXELS, "eval_every_frames=0", "log_every_frames=4"]
+    )
     assert cfg.agent.model.aug_optimizer == "sgd"
     outcome = train(cfg, in_tmp / "runs" / "sn", in_tmp)
     agent, run_id = outcome.agent, outcome.run_id
