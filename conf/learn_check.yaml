@@ -30,3 +30,11 @@ min_ratio_over_random: 2.5
 # where every run sits early on, docs/learning-check.md), "best" = the best of 41 constant
 # actions (~175 at +-0.4 on cartpole_swingup; no 25-minute CPU budget measured so far clears it on two seeds)
 beat_constant_actions: saturated
+# a run's score: the mean of its last score_last_evals evaluations, not the last one alone (one
+# evaluation is a 3-episode mean: the random policy's ranged 17-122 in one run). With 2 the recorded
+# runs judge as with 1: healthy 172.1-192.6 pass, the broken 1.4 and 37.0 and the stuck 75.0 fail
+# (tests/test_learning_check.py judges docs/learning-check/'s curves)
+score_last_evals: 2
+# an agent passes when at least this many of its seeds reach its threshold (null: every seed). Two
+# seeds give no spread to choose k from; the 5-seed calibration with blind and broken controls has not run
+min_passing_seeds: null

@@ -71,7 +71,9 @@ def test_render_view_reads_the_state_only():
         return np.array([np.tanh(obs[-3:].mean() / 64.0 - 1.5)], dtype=np.float32)  # reads the pixels
 
     def episodes(record):
-        env = DMCPixels("cartpole_swingup", seed=3, action_repeat=8)
+        # cheap pixels (5 ms a frame, 33 with every effect on): the second render is the subject
+        cheap = RenderEffects(shadows=False, reflections=False, multisampling=False)
+        env = DMCPixels("cartpole_swingup", seed=3, action_repeat=8, render=cheap)
         seen = []
 
         def recorder(ts):

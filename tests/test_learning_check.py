@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -29,6 +30,7 @@ from shiftnorm.learn_check import (
 from tests.conftest import CHEAP_PIXELS
 
 CHECK = load_check_config(CONF_DIR / "learn_check.yaml")
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_random_agent_draws_uniform_actions_in_training_and_evaluation() -> None:
@@ -71,6 +73,7 @@ def _steady(agent: str, seed: int, value: float) -> RunResult:
 
 def test_judge_passes_healthy_runs_and_names_each_failure() -> None:
     check = {**CHECK, "thresholds": {"drqv2": 150, "shiftnorm": 120}, "min_ratio_over_random": 3}
+    check |= {"score_last_evals": 1, "min_passing_seeds": None}  # the final evaluation, every seed
     randoms = [_result("random", 1, 30.0), _result("random", 2, 35.0)]
     healthy = [_result("drqv2", 1, 160.0), _result("drqv2", 2, 150.0), _result("shiftnorm", 1, 121.0)]
     blind = {1: 100.0, 2: 110.0}
@@ -139,6 +142,87 @@ def test_each_agent_gets_its_own_overrides_after_the_shared_ones(tmp_path: Path)
         load_check_config(tmp_path / "c.yaml")
 
 
+def test_a_run_scores_the_mean_of_its_last_evaluations() -> None:
+    check = {**CHECK, "thresholds": {"drqv2": 150}, "score_last_evals": 2, "min_passing_seeds": None}
+    randoms = [_steady("random", 1, 30.0)]
+    # the last evaluation alone (100) would fail, the one before alone (200) would pass: (200 + 100) / 2
+    dip = RunResult("drqv2", 1, "id", "FINISHED", 0, 1.0, [(0, 10.0), (10000, 200.0), (20000, 100.0)])
+    assert dip.score(2) == 150.0 and dip.score(1) == 100.0 and dip.score(5) == pytest.approx(310 / 3)
+    assert judge(check, [*randoms, dip], {1: 75.0}) == []
+    short = RunResult("drqv2", 1, "id", "FINISHED", 0, 1.0, [(0, 10.0), (10000, 199.8), (20000, 100.0)])
+    assert judge(check, [*randoms, short], {1: 75.0}) == [
+        "drqv2 seed 1: mean of the last 2 eval returns 149.9 < threshold 150"
+    ]
+
+
+def test_an_agent_passes_when_k_of_its_n_seeds_reach_the_threshold() -> None:
+    check = {**CHECK, "thresholds": {"drqv2": 150}, "score_last_evals": 1, "seeds": [1, 2, 3]}
+    randoms = [_steady("random", s, 30.0) for s in (1, 2, 3)]
+    blind = {s: 75.0 for s in (1, 2, 3)}
+    one_low = [_result("drqv2", 1, 160.0), _result("drqv2", 2, 100.0), _result("drqv2", 3, 170.0)]
+    assert judge({**check, "min_passing_seeds": 2}, randoms + one_low, blind) == []
+    assert judge({**check, "min_passing_seeds": None}, randoms + one_low, blind) == [
+        "drqv2 seed 2: final eval return 100.0 < threshold 150"
+    ]
+    two_low = [_result("drqv2", 1, 160.0), _result("drqv2", 2, 100.0), _result("drqv2", 3, 90.0)]
+    assert judge({**check, "min_passing_seeds": 2}, randoms + two_low, blind) == [
+        "drqv2 seed 2: final eval return 100.0 < threshold 150",
+        "drqv2 seed 3: final eval return 90.0 < threshold 150",
+        "drqv2: 1 of 3 seeds reached its threshold; at least 2 must",
+    ]
+    # a run that did not finish fails the check whatever k is
+    crashed = [*one_low[:2], _result("drqv2", 3, 170.0, status="FAILED")]
+    failures = judge({**check, "min_passing_seeds": 1}, randoms + crashed, blind)
+    assert failures == ["drqv2 seed 3: run FAILED (exit 0), no final evaluation"]
+
+
+def _recorded(name: str, agent: str, seed: int) -> RunResult:
+    """An evaluation curve of docs/learning-check/ (the calibration runs), as the check reads one."""
+    with (ROOT / "docs" / "learning-check" / f"{name}.csv").open() as f:
+        curve = [(int(r["frame"]), float(r["return"])) for r in csv.DictReader(f) if r["kind"] == "eval"]
+    return RunResult(agent, seed, name, "FINISHED", 0, 0.0, curve)
+
+
+def test_the_shipped_rules_pass_the_recorded_healthy_runs_and_fail_the_broken_and_stuck_ones() -> None:
+    """conf/learn_check.yaml's rules on the curves the thresholds were calibrated on: DrQ-v2's runs K
+    and J and ShiftNorm's N pass; the actor-sign-flipped runs F2 and O, and ShiftNorm's run L, stuck at
+    the saturated push, fail (the constant actions as the command measured them: 74.9 and 75.5)."""
+    randoms = [_recorded("random-K-seed1", "random", 1), _recorded("random-K-seed2", "random", 2)]
+    saturated = {1: 74.9, 2: 75.5}
+    healthy = [
+        _recorded("calibration-K-seed1", "drqv2", 1),
+        _recorded("calibration-J-seed2", "drqv2", 2),
+        _recorded("calibration-N-shiftnorm-eager-seed1", "shiftnorm", 1),
+        _recorded("calibration-N-shiftnorm-eager-seed2", "shiftnorm", 2),
+    ]
+    assert judge(CHECK, randoms + healthy, saturated) == []
+    for name, agent in [
+        ("calibration-F2-broken-seed1", "drqv2"),
+        ("calibration-O-shiftnorm-broken-seed1", "shiftnorm"),
+        ("calibration-L-shiftnorm-seed1", "shiftnorm"),
+    ]:
+        bad = _recorded(name, agent, 1)
+        failures = judge(CHECK, [*randoms, bad], saturated)
+        assert len(failures) == 1 and failures[0].startswith(f"{agent} seed 1: "), (name, failures)
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "message"),
+    [
+        ("score_last_evals", 0, "score_last_evals=0 (allowed: an integer >= 1)"),
+        (
+            "min_passing_seeds",
+            3,
+            "min_passing_seeds=3 (allowed: null for every seed, or 1 to 2, the number of seeds)",
+        ),
+    ],
+)
+def test_bad_judging_keys_are_refused_in_one_line(tmp_path: Path, key: str, value: int, message: str) -> None:
+    OmegaConf.save(OmegaConf.create({**CHECK, key: value}), tmp_path / "check.yaml")
+    with pytest.raises(ValueError, match=re.escape(f"{tmp_path / 'check.yaml'}: {message}")):
+        load_check_config(tmp_path / "check.yaml")
+
+
 def test_a_check_config_without_a_threshold_for_one_of_its_agents_is_refused(tmp_path: Path) -> None:
     bad = {**CHECK, "agents": ["drqv2", "sac"], "thresholds": {"drqv2": 150}}
     OmegaConf.save(OmegaConf.create(bad), tmp_path / "check.yaml")
@@ -168,22 +252,20 @@ def test_no_train_judges_the_newest_runs_in_the_store_and_passes_them(tmp_path: 
     _log_run(client, experiment, "random-cartpole_swingup-s1", [(0, 20.0), (10000, 22.0)], "FINISHED")
     # an older, failed run of the same cell is shadowed by the newest
     _log_run(client, experiment, "drqv2-cartpole_swingup-s1", [(0, 25.0)], "FAILED")
-    _log_run(client, experiment, "drqv2-cartpole_swingup-s1", [(0, 25.0), (10000, 200.0)], "FINISHED")
+    curve = [(0, 25.0), (10000, 190.0), (20000, 200.0)]  # scores 195: the mean of its last 2
+    _log_run(client, experiment, "drqv2-cartpole_swingup-s1", curve, "FINISHED")
     main(["--config", str(tmp_path / "check.yaml"), "--work", str(work), "--no-train", "num_eval_episodes=1"])
     out = capsys.readouterr().out
     assert "learning check passed (2 runs" in out
     report = json.loads((work / "learn-check.json").read_text())
     assert report["passed"] and report["failures"] == []
     assert 70.0 < report["saturated_push_return"]["1"] < 80.0  # cartpole_swingup's +-1 push, as measured
-    assert [(r["agent"], r["status"], r["curve"][-1][1]) for r in report["runs"]] == [
-        ("random", "FINISHED", 22.0),
-        ("drqv2", "FINISHED", 200.0),
+    assert [(r["agent"], r["status"], r["curve"][-1][1], r["score"]) for r in report["runs"]] == [
+        ("random", "FINISHED", 22.0, 21.0),
+        ("drqv2", "FINISHED", 200.0, 195.0),
     ]
     with (work / "curves" / "drqv2-s1.csv").open() as f:
-        assert [(int(r["frame"]), float(r["eval_return"])) for r in csv.DictReader(f)] == [
-            (0, 25.0),
-            (10000, 200.0),
-        ]
+        assert [(int(r["frame"]), float(r["eval_return"])) for r in csv.DictReader(f)] == curve
 
 
 @pytest.mark.system
@@ -209,6 +291,9 @@ def test_the_command_runs_each_agent_and_the_random_policy_and_fails_below_thres
     OmegaConf.save(OmegaConf.create(config), tmp_path / "check.yaml")
     tiny = [
         *CHEAP_PIXELS,
+        # the preset's bf16 takes slow fallback kernels on a CPU without native bf16 (this test's
+        # subject is the command, not the precision; tests/test_fast_modes.py checks bf16's values)
+        "trainer.precision=32-true",
         "task.num_train_frames=1000",
         "agent.loop.num_seed_frames=400",
         "agent.replay.batch_size=8",
@@ -226,7 +311,7 @@ def test_the_command_runs_each_agent_and_the_random_policy_and_fails_below_thres
         ("random", "FINISHED"),
         ("drqv2", "FINISHED"),
     ]
-    assert report["failures"][0].startswith("drqv2 seed 1: final eval return")
+    assert report["failures"][0].startswith("drqv2 seed 1: mean of the last 2 eval returns")
     assert not elsewhere.exists()
     for name in ("random-s1", "drqv2-s1"):
         with (work / "curves" / f"{name}.csv").open() as f:

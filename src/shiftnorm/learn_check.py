@@ -3,13 +3,14 @@
 It trains each agent of ``conf/learn_check.yaml`` on each of its seeds with the real command
 (``python -m shiftnorm.train``: env, replay, stream, module, MLflow), and the uniform random policy
 (``agent=random``) on the same task and seeds. Each run's evaluation curve is read back from its MLflow
-run and written as a CSV. The check passes when every learning run's final evaluation return reaches
-its agent's threshold, every threshold is at least ``min_ratio_over_random`` times the random
+run and written as a CSV. A run scores the mean of its last ``score_last_evals`` evaluations. The
+check passes when every run finished, at least ``min_passing_seeds`` (null: all) of each agent's runs
+reach its threshold, every threshold is at least ``min_ratio_over_random`` times the random
 policy's mean evaluation return on that seed, and above the return of the constant actions named by
 ``beat_constant_actions``. Exit 0 on pass, 1 on fail, 2 on bad arguments.
 
-DrQ-v2 takes ~25 minutes a run on 2 CPU cores; ShiftNorm has no budget yet that learns within that
-(docs/learning-check.md). The check stays out of CI.
+DrQ-v2 takes ~25 minutes a run on 2 CPU cores (bf16 on a CPU with native bf16), ShiftNorm ~16 at
+its 20k frames (docs/learning-check.md). The check stays out of CI.
 """
 
 from __future__ import annotations
@@ -53,6 +54,11 @@ class RunResult:
     def mean_return(self) -> float | None:
         return float(np.mean([v for _, v in self.curve])) if self.curve else None
 
+    def score(self, last_evals: int) -> float | None:
+        """The mean of the last ``last_evals`` evaluation returns (one evaluation is a mean of a few
+        episodes: a single one is noisy, docs/learning-check.md)."""
+        return float(np.mean([v for _, v in self.curve[-last_evals:]])) if self.curve else None
+
 
 def load_check_config(path: Path) -> dict[str, Any]:
     cfg = OmegaConf.to_container(OmegaConf.load(path), resolve=True)
@@ -63,6 +69,16 @@ def load_check_config(path: Path) -> dict[str, Any]:
     if cfg["beat_constant_actions"] not in ("saturated", "best"):
         raise ValueError(
             f"{path}: beat_constant_actions={cfg['beat_constant_actions']!r} (allowed: saturated, best)"
+        )
+    cfg.setdefault("score_last_evals", 1)
+    cfg.setdefault("min_passing_seeds", None)
+    if not (isinstance(cfg["score_last_evals"], int) and cfg["score_last_evals"] >= 1):
+        raise ValueError(f"{path}: score_last_evals={cfg['score_last_evals']!r} (allowed: an integer >= 1)")
+    k = cfg["min_passing_seeds"]
+    if k is not None and not (isinstance(k, int) and 1 <= k <= len(cfg["seeds"])):
+        raise ValueError(
+            f"{path}: min_passing_seeds={k!r} (allowed: null for every seed, or 1 to {len(cfg['seeds'])}, "
+            "the number of seeds)"
         )
     missing = [a for a in cfg["agents"] if a not in cfg["thresholds"]]
     if missing:
@@ -169,10 +185,17 @@ def judge(check: dict[str, Any], results: list[RunResult], constant: dict[int, f
     """The check's failures, one line each (empty: passed). ``constant``: seed -> the return of the
     constant actions every threshold must exceed (``beat_constant_actions``, see ``conclude``).
     The random policy does not learn, so its return is the mean over all its evaluations: the
-    final one alone is a 3-episode mean that ranged 17-122 across one run (docs/learning-check.md)."""
+    final one alone is a 3-episode mean that ranged 17-122 across one run (docs/learning-check.md).
+    A learner's run scores the mean of its last ``score_last_evals`` evaluations; an agent passes when
+    at least ``min_passing_seeds`` of its runs (null: all; at most the number judged) reach its
+    threshold. A run that did not finish always fails the check."""
     failures = []
     random_mean = {r.seed: r.mean_return for r in results if r.agent == check["baseline"]}
     ratio = float(check["min_ratio_over_random"])
+    last = int(check.get("score_last_evals", 1))
+    scored = "final eval return" if last == 1 else f"mean of the last {last} eval returns"
+    below: dict[str, list[str]] = {}
+    judged: dict[str, int] = {}
     for r in results:
         if r.status != "FINISHED" or r.final_return is None:
             failures.append(
@@ -194,21 +217,32 @@ def judge(check: dict[str, Any], results: list[RunResult], constant: dict[int, f
                 f"{r.agent}: threshold {threshold:g} is not above {blind:.1f}, what a constant action "
                 f"scores on seed {r.seed}; reaching it does not show a policy that looks at the pixels"
             )
-        if r.final_return < threshold:
-            failures.append(
-                f"{r.agent} seed {r.seed}: final eval return {r.final_return:.1f} < threshold {threshold:g}"
+        judged[r.agent] = judged.get(r.agent, 0) + 1
+        score = r.score(last)
+        if score < threshold:
+            below.setdefault(r.agent, []).append(
+                f"{r.agent} seed {r.seed}: {scored} {score:.1f} < threshold {threshold:g}"
             )
+    k = check.get("min_passing_seeds")
+    for agent, n in judged.items():
+        need = n if k is None else min(int(k), n)
+        reached = n - len(below.get(agent, []))
+        if reached < need:
+            failures += below[agent]
+            if k is not None:
+                failures.append(
+                    f"{agent}: {reached} of {n} seeds reached its threshold; at least {need} must"
+                )
     return failures
 
 
 def summary_lines(check: dict[str, Any], results: list[RunResult]) -> list[str]:
-    lines = [
-        f"{'agent':<12}{'seed':>5}{'final return':>14}{'threshold':>11}{'minutes':>9}  curve (frame: return)"
-    ]
+    lines = [f"{'agent':<12}{'seed':>5}{'score':>14}{'threshold':>11}{'minutes':>9}  curve (frame: return)"]
+    last = int(check.get("score_last_evals", 1))
     for r in results:
         baseline_mean = f"mean {r.mean_return:.1f}" if r.agent == check["baseline"] and r.curve else "-"
         threshold = check["thresholds"].get(r.agent, baseline_mean)  # the random policy: its mean
-        final = "-" if r.final_return is None else f"{r.final_return:.1f}"
+        final = "-" if r.final_return is None else f"{r.score(last):.1f}"
         points = ", ".join(f"{f // 1000}k: {v:.0f}" for f, v in r.curve)
         lines.append(f"{r.agent:<12}{r.seed:>5}{final:>14}{threshold!s:>11}{r.wall_s / 60:>9.1f}  {points}")
     return lines
@@ -293,7 +327,9 @@ def conclude(
         "beat_constant_actions": check["beat_constant_actions"],
         "saturated_push_return": saturated,
         "best_constant_action_return": constant_best,
-        "runs": [asdict(r) for r in results],
+        "score_last_evals": int(check.get("score_last_evals", 1)),
+        "min_passing_seeds": check.get("min_passing_seeds"),
+        "runs": [{**asdict(r), "score": r.score(int(check.get("score_last_evals", 1)))} for r in results],
     }
     (work / "learn-check.json").write_text(json.dumps(report, indent=2))
     print("\n".join(lines))
