@@ -1,8 +1,8 @@
 """The learned shift in the learning check's ShiftNorm runs: how far μ and σ moved (docs/shift-units.md).
 
-Usage: python scripts/learn_check_shift.py --work DIR [--out DIR]
+Usage: python scripts/learn_check_shift.py --work DIR [DIR ...] [--out DIR]
 
-Reads every ShiftNorm run in DIR/mlflow.db (the check's store, experiment ``learn-check``), and prints
+Reads every ShiftNorm run in each DIR/mlflow.db (the check's store, experiment ``learn-check``), and prints
 per run: its reading (agent.model.shift_units / aug_optimizer), precision, evaluation curve, and the
 drift of μ and σ (logged in pixels whatever the unit) from (μ₀, σ₀) with the range each went
 through, the per-update rate over the run's second half and that rate projected to a 1M-frame run
@@ -36,13 +36,13 @@ def shiftnorm_runs(work: Path) -> list:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--work", type=Path, required=True)
+    parser.add_argument("--work", type=Path, nargs="+", required=True)
     parser.add_argument("--out", type=Path)
     args = parser.parse_args()
-    out = args.out or args.work
+    out = args.out or args.work[0]
     out.mkdir(parents=True, exist_ok=True)
     table, trajectories = {}, {}
-    for client, run in shiftnorm_runs(args.work):
+    for client, run in [pair for work in args.work for pair in shiftnorm_runs(work)]:
         p = run.data.params
         reading = f"{p.get('agent.model.shift_units', 'pixels')}/{p['agent.model.aug_optimizer']}"
         name = f"{reading} {p['trainer.precision']} s{p['seed']} ({run.info.run_id[:8]})"
