@@ -242,9 +242,9 @@ def summary_lines(check: dict[str, Any], results: list[RunResult]) -> list[str]:
     for r in results:
         baseline_mean = f"mean {r.mean_return:.1f}" if r.agent == check["baseline"] and r.curve else "-"
         threshold = check["thresholds"].get(r.agent, baseline_mean)  # the random policy: its mean
-        final = "-" if r.final_return is None else f"{r.score(last):.1f}"
+        score = "-" if r.final_return is None else f"{r.score(last):.1f}"
         points = ", ".join(f"{f // 1000}k: {v:.0f}" for f, v in r.curve)
-        lines.append(f"{r.agent:<12}{r.seed:>5}{final:>14}{threshold!s:>11}{r.wall_s / 60:>9.1f}  {points}")
+        lines.append(f"{r.agent:<12}{r.seed:>5}{score:>14}{threshold!s:>11}{r.wall_s / 60:>9.1f}  {points}")
     return lines
 
 
