@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import shutil
+import tempfile
 from pathlib import Path
 
 import mlflow
@@ -49,10 +51,29 @@ def in_tmp(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     return tmp_path
 
 
+_STORE_TEMPLATE: list[Path] = []
+
+
+def seed_mlflow_store(launch: Path) -> None:
+    """An empty MLflow SQLite store at ``launch/mlflow.db`` (unless one is there), copied from one this
+    test process made once. A new store's schema is made by MLflow's migrations, 3-5 s on 2 cores, and
+    most system tests start from a new store; the store then holds what a new one holds (the schema
+    and MLflow's Default experiment), and the run finds it as it would find a user's store. Making a
+    store from nothing is test_store_race's subject (and every test that does not call this)."""
+    if not _STORE_TEMPLATE:
+        db = Path(tempfile.mkdtemp(prefix="mlflow-template-")) / "mlflow.db"
+        mlflow.MlflowClient(f"sqlite:///{db}").search_experiments()
+        _STORE_TEMPLATE.append(db)
+    launch.mkdir(parents=True, exist_ok=True)
+    if not (launch / "mlflow.db").exists():
+        shutil.copyfile(_STORE_TEMPLATE[0], launch / "mlflow.db")
+
+
 def tiny_run(launch: Path, overrides: list[str]):
     """One real tiny training run launched in ``launch``: (cfg, Outcome, MLflow client of its store)."""
     from shiftnorm.train import train
 
+    seed_mlflow_store(launch)
     mp = pytest.MonkeyPatch()
     mp.chdir(launch)
     mp.delenv("MLFLOW_TRACKING_URI", raising=False)
@@ -115,9 +136,15 @@ SAME_WORKER = {
 }
 
 
+# Files of long tests that share no module fixture: each test is a unit of work of its own, so that
+# the two workers can run two of them at once instead of one worker running them all in a row.
+EACH_TEST_ITS_OWN = {"test_resume_matrix.py"}
+
+
 @pytest.hookimpl(optionalhook=True)
 def pytest_xdist_make_scheduler(config: pytest.Config, log):
-    """`--dist loadfile` (make test), with the files of SAME_WORKER as one scope."""
+    """`--dist loadfile` (make test), with the files of SAME_WORKER as one scope and the tests of
+    EACH_TEST_ITS_OWN as a scope each."""
     if config.getoption("dist") != "loadfile":
         return None
     from xdist.scheduler import LoadFileScheduling
@@ -125,6 +152,8 @@ def pytest_xdist_make_scheduler(config: pytest.Config, log):
     class SharedRunScheduling(LoadFileScheduling):
         def _split_scope(self, nodeid: str) -> str:
             path = super()._split_scope(nodeid)
+            if Path(path).name in EACH_TEST_ITS_OWN:
+                return nodeid
             return SAME_WORKER.get(Path(path).name, path)
 
     return SharedRunScheduling(config, log)

@@ -12,7 +12,7 @@ from shiftnorm.replay.archive import ReplayArchive
 from shiftnorm.runtime.checkpoints import StreamLoader, checkpoints_in, read_status, resolve_resume
 from shiftnorm.train import build, train
 
-from .conftest import TINY, compose_config
+from .conftest import TINY, compose_config, seed_mlflow_store
 
 pytestmark = pytest.mark.system  # a real tiny training run
 
@@ -28,6 +28,7 @@ def test_nan_loss_marks_run_failed_and_keeps_last_checkpoint(in_tmp, monkeypatch
 
     monkeypatch.setattr(DrQV2, "critic_loss", poisoned)
     cfg = compose_config(OVERRIDES)
+    seed_mlflow_store(in_tmp)
     outcome = train(cfg, in_tmp / "runs" / "nan", in_tmp)
     assert outcome.status == "FAILED" and outcome.exit_code == 1
     run = mlflow.MlflowClient(f"sqlite:///{in_tmp}/mlflow.db").get_run(outcome.run_id)

@@ -27,7 +27,7 @@ from shiftnorm.learn_check import (
     main,
     train_command,
 )
-from tests.conftest import CHEAP_PIXELS
+from tests.conftest import CHEAP_PIXELS, seed_mlflow_store
 
 CHECK = load_check_config(CONF_DIR / "learn_check.yaml")
 ROOT = Path(__file__).resolve().parents[1]
@@ -302,6 +302,7 @@ def test_the_command_runs_each_agent_and_the_random_policy_and_fails_below_thres
         "log_every_frames=100",
     ]
     work = tmp_path / "work"
+    seed_mlflow_store(work)
     with pytest.raises(SystemExit) as exc:
         main(["--config", str(tmp_path / "check.yaml"), "--work", str(work), *tiny])
     assert exc.value.code == 1

@@ -22,7 +22,7 @@ import pytest
 
 from shiftnorm.config.compose import compose_config
 from shiftnorm.config.validate import validate
-from tests.conftest import SMALL_PIXELS, TINY
+from tests.conftest import SMALL_PIXELS, TINY, seed_mlflow_store
 
 BIN = Path(sys.executable).parent
 GPU_RECIPE = ["agent=shiftnorm", "task=walker_walk", "seed=1", "preset=gpu"]
@@ -122,6 +122,7 @@ def test_the_gpu_recipe_trains_at_toy_size_and_the_ui_serves_its_shift(tmp_path)
         *SMALL_PIXELS,
         "task=cartpole_swingup",
     ]
+    seed_mlflow_store(tmp_path)
     done = subprocess.run(train, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=900)
     assert done.returncode == 0, done.stderr[-3000:]
     client = mlflow.MlflowClient(f"sqlite:///{tmp_path}/mlflow.db")

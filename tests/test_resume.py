@@ -24,7 +24,7 @@ from pathlib import Path
 import mlflow
 import pytest
 
-from tests.conftest import CHEAP_PIXELS, SMALL_PIXELS
+from tests.conftest import CHEAP_PIXELS, SMALL_PIXELS, seed_mlflow_store
 
 pytestmark = pytest.mark.system  # every test runs shiftnorm-train as a process
 
@@ -51,6 +51,7 @@ TINY_CLI = [
 
 
 def cli(cwd: Path, *overrides: str, flags: tuple[str, ...] = ()) -> subprocess.Popen:
+    seed_mlflow_store(cwd)
     env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
     env["MUJOCO_GL"] = "egl"
     return subprocess.Popen(

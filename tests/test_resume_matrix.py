@@ -9,7 +9,7 @@ optimizer, the momentum networks, the BatchNorm buffers and Eq. 9's running refe
 SAC log alpha and its optimizer. (DrQ-v2's own case, through submitit's preemption, is in test_resume.py.)
 
 Neither stop races the run (test_resume.py's helpers say why): SIGTERM goes once the run handles
-stop signals and has logged its first update (frame ~500; its checkpoint comes at the first episode
+stop signals and has logged its first update (frame ~300; its checkpoint comes at the first episode
 end, frame 1000), and SIGKILL once the frame-2000 checkpoint exists, the run frozen first (SIGSTOP).
 """
 
@@ -46,12 +46,14 @@ MATRIX_CLI = [
     "eval_every_frames=3000",
     "checkpoint.every_frames=1000",
     "checkpoint.keep_last=1",
-    # half the renders (an episode is still 1000 frames, 250 steps) and ~320 updates in the 3000
-    # frames, the state each segment must carry. A block of update_every_steps steps must end on the
-    # episode end at frame 1000 (8 frames here), or the SIGTERM checkpoint cannot come there.
-    "task.action_repeat=4",
-    "agent.loop.num_seed_frames=400",
-    "agent.loop.update_every_steps=2",
+    # few renders (an episode is still 1000 frames, 200 steps) and 140 updates in the 3000 frames
+    # (50 in each later segment), the state each segment must carry. A block of update_every_steps
+    # steps must end on the episode end at frame 1000 (20 frames here), or the SIGTERM checkpoint
+    # cannot come there. Updates start at frame 200, so the SIGTERM that follows the first logged one
+    # (frame 300) has 700 frames (140 steps, 35 updates) to land before that episode end.
+    "task.action_repeat=5",
+    "agent.loop.num_seed_frames=200",
+    "agent.loop.update_every_steps=4",
 ]
 
 

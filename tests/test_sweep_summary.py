@@ -13,6 +13,7 @@ import pytest
 
 from shiftnorm.runtime.sweep_summary import BadInput, run_cell
 
+from .conftest import seed_mlflow_store
 from .test_resume import TINY_CLI
 
 SWEEP_CLI = [
@@ -27,6 +28,7 @@ SWEEP_CLI = [
 def test_a_local_sweep_goes_on_past_a_bad_cell_and_ends_with_a_summary(tmp_path: Path) -> None:
     env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"} | {"MUJOCO_GL": "egl"}
     sweep = ["agent.model.lr=-1,0.0001", "hydra.sweep.dir=sweep"]  # cell 0: bad input; cell 1 trains
+    seed_mlflow_store(tmp_path)
     proc = subprocess.run(
         [sys.executable, "-m", "shiftnorm.train", "--multirun", *SWEEP_CLI, *sweep],
         cwd=tmp_path,

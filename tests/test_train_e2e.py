@@ -11,7 +11,7 @@ from shiftnorm.agents.drqv2 import DrQV2
 from shiftnorm.agents.shiftnorm import ShiftNorm
 from shiftnorm.train import train
 
-from .conftest import SMALL_PIXELS, TINY, compose_config
+from .conftest import SMALL_PIXELS, TINY, compose_config, seed_mlflow_store
 
 pytestmark = pytest.mark.system  # real tiny training runs
 
@@ -109,6 +109,7 @@ def test_shiftnorm_run_logs_mu_sigma_series_that_move(in_tmp):
         ["agent=shiftnorm", *TINY, *SMALL_PIXELS, "eval_every_frames=0", "log_every_frames=4"]
     )
     assert cfg.agent.model.aug_optimizer == "sgd"
+    seed_mlflow_store(in_tmp)
     outcome = train(cfg, in_tmp / "runs" / "sn", in_tmp)
     agent, run_id = outcome.agent, outcome.run_id
     client = _client(in_tmp)
