@@ -156,9 +156,9 @@ def test_encoders_default_to_drqv2s_32_filters():
     assert all(n.num_features == 32 for n in BatchNormConvEncoder(OBS).norms)
 
 
-def test_eager_fp32_statistics_come_from_batchnorms_own_reduction(monkeypatch):
-    """In eager fp32 NCHW, BatchNorm and Eq. 9 share one reduction per layer (the learning check's
-    numerics depend on which path runs: shiftnorm.nets.batchnorm_stats)."""
+def test_batchnorm_and_eq9_share_one_reduction_in_every_eager_layout(monkeypatch):
+    """BatchNorm and Eq. 9 share one reduction per layer (shiftnorm.nets.batchnorm_stats); without
+    Eq. 9, eager fp32 NCHW takes BatchNorm alone, channels-last the same shared sums."""
     import shiftnorm.nets.encoder as encoder_module
 
     calls = []
@@ -175,8 +175,10 @@ def test_eager_fp32_statistics_come_from_batchnorms_own_reduction(monkeypatch):
     enc(_obs())  # no statistics asked for: BatchNorm alone
     enc = enc.to(memory_format=torch.channels_last)
     enc.channels_last = True
-    enc(_obs(), with_stats=True)  # eager channels-last keeps BatchNorm and the statistics apart
-    assert len(calls) == 4
+    enc(_obs(), with_stats=True)  # eager channels-last shares the plain sums (until 2026-12-21: apart)
+    assert len(calls) == 8
+    enc(_obs())  # no statistics asked for: the same sums, so that Eq. 9 off changes nothing else
+    assert len(calls) == 12
 
 
 def test_encoders_refuse_non_square_observations():

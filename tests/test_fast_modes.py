@@ -188,8 +188,9 @@ def _encoder_and_shift(grads: dict[str, torch.Tensor]) -> torch.Tensor:
 
 def test_bf16_computes_eq9s_own_gradient_on_mu_and_sigma():
     """Eq. 9's share: the gradient with it minus the gradient of the same update without it (the
-    rest of that update is the same computation, so it cancels), in bf16 against fp32. Measured:
-    within 0.033 (mu) and 0.018 (rho) relative L2; without Eq. 9 in bf16 the share is 0 (1.0)."""
+    rest of that update is the same computation, BatchNorm's reduction included, so it cancels), in
+    bf16 against fp32. Measured: 0.028 (mu) and 0.008 (rho) relative L2 (0.033 and 0.018 while eager
+    bf16 took BatchNorm's own kernel); without Eq. 9 in bf16 the share is 0 (1.0)."""
     off = ("agent.model.use_batchstats_eq9=false",)
     shares = {}
     for precision in ("32-true", "bf16-mixed"):

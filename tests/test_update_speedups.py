@@ -249,8 +249,12 @@ def test_an_update_equals_the_one_before_the_speedups(
 
     assert before_losses["train/loss_batchstats_eq9"] > 0  # Eq. 9 is on and not trivially zero
     assert before_losses.keys() == after_losses.keys()
+    # channels-last: the forward of before normalized with CPU BatchNorm's one-pass channels-last
+    # statistics (~3e-5 off in the variance here, see the buffers below); every train-mode BatchNorm
+    # now takes the plain sums (~1e-7 off), so the two agree to ~1e-4, not 1e-5
+    loss_rel = 1e-4 if channels_last else 1e-5
     for key, value in before_losses.items():
-        assert after_losses[key] == pytest.approx(value, rel=1e-5, abs=1e-7), key
+        assert after_losses[key] == pytest.approx(value, rel=loss_rel, abs=1e-7), key
     # every parameter with a gradient, mu and rho (which Eq. 9 reaches) among them
     assert before_grads.keys() == after_grads.keys() and {"aug.mu", "aug.rho"} <= before_grads.keys()
     for name, grad in before_grads.items():
@@ -258,7 +262,9 @@ def test_an_update_equals_the_one_before_the_speedups(
         # it is compared at its layer's weight-gradient scale
         weight = before_grads.get(name.removesuffix("bias") + "weight", grad)
         scale = max(grad.abs().max().item(), weight.abs().max().item())
-        torch.testing.assert_close(after_grads[name], grad, rtol=1e-4, atol=1e-5 * scale, msg=name)
+        # channels-last: ~3e-5 of the scale apart (measured 1.6e-5 to 3.5e-5), the reference's own error
+        atol = (1e-4 if channels_last else 1e-5) * scale
+        torch.testing.assert_close(after_grads[name], grad, rtol=1e-4, atol=atol, msg=name)
     assert before_buffers.keys() == after_buffers.keys()
     # channels-last: the forward of before normalized with CPU BatchNorm's channels-last statistics,
     # themselves ~3e-5 off in the variance at these sizes (the plain sums are ~1e-7 off)
@@ -267,16 +273,43 @@ def test_an_update_equals_the_one_before_the_speedups(
         torch.testing.assert_close(after_buffers[name], buffer, **buffer_tol, msg=name)
 
 
-@pytest.mark.parametrize("dtype", [torch.float32, torch.bfloat16])
-def test_eager_channels_last_features_are_bitwise_those_of_before(dtype: torch.dtype) -> None:
-    """The learning check's mode (eager, channels-last, bf16) keeps BatchNorm's own numerics: a
-    rounding-level change there turned its ShiftNorm seed 1 from 191.6 into 75.1 (run P)."""
+@pytest.mark.parametrize(("dtype", "channels_last"), LAYOUTS)
+def test_eq9_reads_the_statistics_batchnorm_normalized_with_in_every_eager_layout(
+    dtype: torch.dtype, channels_last: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Each BatchNorm of an encoder in train mode, asked for Eq. 9's statistics, normalizes with the
+    very mean and variance it hands out, in eager fp32 NCHW, channels-last and bf16 alike, and both
+    are float64's to fp32 rounding. (Until 2026-12-21 eager channels-last and bf16 kept BatchNorm's
+    one-pass kernel beside a second reduction, pinned bitwise to keep one learning-check seed: run P.)"""
+    import shiftnorm.nets.encoder as encoder_module
+
+    checked = []
+
+    def checking(h, norm, track_running=True):
+        out, mean, var = batch_norm_with_stats(h, norm, track_running)
+        h64 = h.detach().double()
+        ref_mean, ref_var = _stats64(h64)
+        n = h64.numel() // h64.shape[1]
+        torch.testing.assert_close(mean.double(), ref_mean, rtol=1e-5, atol=1e-7)
+        torch.testing.assert_close(var.double(), ref_var, rtol=1e-5, atol=1e-7)
+        # the output is BatchNorm's normalization by those statistics (biased variance), in float64
+        invstd = torch.rsqrt(var.double() * ((n - 1) / n) + norm.eps).view(1, -1, 1, 1)
+        w, b = norm.weight.detach().double().view(1, -1, 1, 1), norm.bias.detach().double().view(1, -1, 1, 1)
+        expected = (h64 - mean.double().view(1, -1, 1, 1)) * invstd * w + b
+        tol = dict(rtol=1e-5, atol=1e-5) if dtype == torch.float32 else dict(rtol=8e-3, atol=8e-3)
+        torch.testing.assert_close(out.double(), expected, **tol)
+        checked.append(norm)
+        return out, mean, var
+
+    monkeypatch.setattr(encoder_module, "batch_norm_with_stats", checking)
     torch.manual_seed(0)
     encoder = BatchNormConvEncoder((9, 24, 24))
-    apply_execution(encoder, channels_last=True)
-    before = copy.deepcopy(encoder)
+    with torch.no_grad():  # weights and biases away from 1 and 0, so that a mix-up of the two shows
+        for norm in encoder.norms:
+            norm.weight.uniform_(0.5, 1.5)
+            norm.bias.uniform_(-0.5, 0.5)
+    apply_execution(encoder, channels_last=channels_last)
     obs = torch.rand(16, 9, 24, 24, generator=torch.Generator().manual_seed(1)) * 255
     with torch.autocast("cpu", dtype=torch.bfloat16, enabled=dtype == torch.bfloat16):
-        features, _ = encoder(obs, with_stats=True)
-        features_before, _ = _previous_forward(before, obs, with_stats=True)
-    assert torch.equal(features, features_before)
+        _, stats = encoder(obs, with_stats=True)
+    assert checked == list(encoder.norms) and len(stats) == len(encoder.norms)

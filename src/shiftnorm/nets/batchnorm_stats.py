@@ -10,8 +10,10 @@ so the two share one reduction (``batch_norm_with_stats``) where the encoder use
   Welford reduction, slower than two sums. CPU BatchNorm's own channels-last and bf16 kernels
   accumulate in one fp32 pass (measured 0.05-0.3% off in the variance at 512 x 32 x 41 x 41), too
   coarse to hand out for Eq. 9's small differences.
-Eager channels-last or bf16 keeps BatchNorm and ``channel_mean_var`` apart, as before: the shared
-reduction there changed the learning check's seed-1 run from 191.6 to 75.1 (docs/learning-check.md).
+The plain sums serve eager channels-last and bf16 too. Until 2026-12-21 those modes kept BatchNorm's
+own one-pass kernel beside a separate ``channel_mean_var``, only because the shared (more exact)
+reduction changed the learning check's bf16 seed-1 run from 191.6 to 75.1 (run P,
+docs/learning-check.md): a check that one rounding flips is the check's fault, not the reduction's.
 Backward, either way: BatchNorm's own backward for the normalized output, plus the closed form of the
 statistics' gradient for whatever reaches them, each part only when a gradient does.
 """
@@ -27,13 +29,14 @@ PER_CHANNEL = (1, -1, 1, 1)
 
 
 def channel_stats(h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """fp32 channel means and unbiased variances of (N, C, H, W) ``h``, without autograd.
+    """fp32 channel means and unbiased variances of (N, C, H, W) ``h`` (float64 for float64 ``h``),
+    without autograd.
 
     Two passes, each a plain sum: torch.var's one-pass (Welford) reduction took 2.5x (NCHW) to 4x
     (channels-last) longer at these sizes, and under bf16 it first copied the activations to fp32.
     """
     n = h.numel() // h.shape[1]
-    mean = h.sum(dim=(0, 2, 3), dtype=torch.float32) / n
+    mean = h.sum(dim=(0, 2, 3), dtype=torch.promote_types(h.dtype, torch.float32)) / n
     centred = h - mean.view(PER_CHANNEL)  # fp32 for bf16 h too (type promotion)
     var = centred.square_().sum(dim=(0, 2, 3)) / (n - 1)
     return mean, var

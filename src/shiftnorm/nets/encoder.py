@@ -134,12 +134,13 @@ class BatchNormConvEncoder(nn.Module):
                 h = torch.relu(out)  # not in place: conv 1's output is a backward target
             else:
                 h = torch.relu_(out)  # in place, as in ConvEncoder
-            # one reduction for BatchNorm and Eq. 9 in eager fp32 NCHW and under compile; eager
-            # channels-last / bf16 keeps its two (the learning check's numerics: docs/learning-check.md)
-            shared = (with_stats and native_stats_are_exact(h)) or torch.compiler.is_compiling()
-            if norm.training and shared:
+            # BatchNorm in train mode on one reduction shared with Eq. 9: its own kernel in eager fp32
+            # NCHW, the plain fp32 sums in every other layout and under compile (batchnorm_stats), so
+            # Eq. 9 compares what BatchNorm normalized with, and the same sums serve when Eq. 9 is off
+            if norm.training and (with_stats or not native_stats_are_exact(h)):
                 h, mean, var = batch_norm_with_stats(h, norm, track_running)
-                stats.append((mean, var))
+                if with_stats:
+                    stats.append((mean, var))
                 continue
             if with_stats:  # running-statistics BatchNorm: Eq. 9's batch statistics on their own
                 stats.append(channel_mean_var(h))
