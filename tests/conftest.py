@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import atexit
 import shutil
 import tempfile
 from pathlib import Path
@@ -56,14 +57,22 @@ _STORE_TEMPLATE: list[Path] = []
 
 def seed_mlflow_store(launch: Path) -> None:
     """An empty MLflow SQLite store at ``launch/mlflow.db`` (unless one is there), copied from one this
-    test process made once. A new store's schema is made by MLflow's migrations, 3-5 s on 2 cores, and
-    most system tests start from a new store; the store then holds what a new one holds (the schema
-    and MLflow's Default experiment), and the run finds it as it would find a user's store. Making a
-    store from nothing is test_store_race's subject (and every test that does not call this)."""
+    test process made once. A new store's schema is made by MLflow's migrations, 3 s alone, and most
+    system tests start from a new store; the copy holds the schema and MLflow's Default experiment
+    (whose artifact location names the template's folder; the runs log to their own experiment), and
+    the run finds it as it would find a user's store. Making a store from nothing is test_store_race's
+    subject, and the first run of test_resume's uninterrupted fixture, the MLflow-server pair, the
+    pipeline cell and the GPU check's dry run each make theirs."""
     if not _STORE_TEMPLATE:
-        db = Path(tempfile.mkdtemp(prefix="mlflow-template-")) / "mlflow.db"
-        mlflow.MlflowClient(f"sqlite:///{db}").search_experiments()
-        _STORE_TEMPLATE.append(db)
+        folder = Path(tempfile.mkdtemp(prefix="mlflow-template-"))
+        atexit.register(shutil.rmtree, folder, ignore_errors=True)
+        mp = pytest.MonkeyPatch()
+        mp.chdir(folder)  # MLflow names the Default experiment's artifact folder after the cwd
+        try:
+            mlflow.MlflowClient(f"sqlite:///{folder / 'mlflow.db'}").search_experiments()
+        finally:
+            mp.undo()
+        _STORE_TEMPLATE.append(folder / "mlflow.db")
     launch.mkdir(parents=True, exist_ok=True)
     if not (launch / "mlflow.db").exists():
         shutil.copyfile(_STORE_TEMPLATE[0], launch / "mlflow.db")

@@ -50,8 +50,9 @@ TINY_CLI = [
 ]
 
 
-def cli(cwd: Path, *overrides: str, flags: tuple[str, ...] = ()) -> subprocess.Popen:
-    seed_mlflow_store(cwd)
+def cli(cwd: Path, *overrides: str, flags: tuple[str, ...] = (), seed_store: bool = True) -> subprocess.Popen:
+    if seed_store:
+        seed_mlflow_store(cwd)
     env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
     env["MUJOCO_GL"] = "egl"
     return subprocess.Popen(
@@ -144,7 +145,7 @@ def freeze_then_kill(proc: subprocess.Popen) -> None:
 @pytest.fixture(scope="module")
 def uninterrupted(tmp_path_factory):
     root = tmp_path_factory.mktemp("straight")
-    proc = cli(root)
+    proc = cli(root, seed_store=False)  # the run makes its store: its output must not say so
     out, _ = proc.communicate(timeout=900)
     assert proc.returncode == 0, out
     UNINTERRUPTED_OUTPUT.append(out)

@@ -49,8 +49,8 @@ MATRIX_CLI = [
     # few renders (an episode is still 1000 frames, 200 steps) and 140 updates in the 3000 frames
     # (50 in each later segment), the state each segment must carry. A block of update_every_steps
     # steps must end on the episode end at frame 1000 (20 frames here), or the SIGTERM checkpoint
-    # cannot come there. Updates start at frame 200, so the SIGTERM that follows the first logged one
-    # (frame 300) has 700 frames (140 steps, 35 updates) to land before that episode end.
+    # cannot come there. The first update comes at frame 220, so the SIGTERM that follows the first
+    # logged one (frame 300) has 700 frames (140 steps, 35 updates) to land before that episode end.
     "task.action_repeat=5",
     "agent.loop.num_seed_frames=200",
     "agent.loop.update_every_steps=4",

@@ -273,7 +273,7 @@ def test_an_update_equals_the_one_before_the_speedups(
         torch.testing.assert_close(after_buffers[name], buffer, **buffer_tol, msg=name)
 
 
-@pytest.mark.parametrize(("dtype", "channels_last"), LAYOUTS)
+@pytest.mark.parametrize(("dtype", "channels_last"), [*LAYOUTS, (torch.bfloat16, False)])
 def test_eq9_reads_the_statistics_batchnorm_normalized_with_in_every_eager_layout(
     dtype: torch.dtype, channels_last: bool, monkeypatch: pytest.MonkeyPatch
 ) -> None:

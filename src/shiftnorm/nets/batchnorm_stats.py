@@ -71,7 +71,8 @@ class _ChannelMeanVar(torch.autograd.Function):
 
 
 def channel_mean_var(h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Eq. 9's statistics of one layer: fp32 channel means and unbiased variances over (N, H, W)."""
+    """Eq. 9's statistics of one layer: fp32 (float64 for float64 ``h``) channel means and unbiased
+    variances over (N, H, W)."""
     return _ChannelMeanVar.apply(h)
 
 
@@ -127,8 +128,8 @@ class _BatchNormWithStats(torch.autograd.Function):
 def batch_norm_with_stats(
     h: torch.Tensor, norm: nn.BatchNorm2d, track_running: bool = True
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """``norm(h)`` on batch statistics (train mode), and Eq. 9's statistics of ``h``: its fp32 channel
-    means and unbiased variances, the very ones BatchNorm normalized with.
+    """``norm(h)`` on batch statistics (train mode), and Eq. 9's statistics of ``h``: its fp32 (float64
+    for float64 ``h``) channel means and unbiased variances, the very ones BatchNorm normalized with.
 
     ``track_running=False`` leaves the running buffers alone; otherwise they move as ``norm(h)``
     moves them (by ``momentum`` towards the batch mean and unbiased variance; ``num_batches_tracked``).

@@ -15,8 +15,9 @@ from shiftnorm.nets.init import drqv2_init
 def to_encoder_layout(x: torch.Tensor, channels_last: bool) -> torch.Tensor:
     """The image batch in the memory format the conv weights use (no copy when it already is).
 
-    Channels-last (NHWC) lets oneDNN / cuDNN run the convs, BatchNorm and ReLU without reordering;
-    the values and the flattened feature order are the same in either format.
+    Channels-last (NHWC) lets oneDNN / cuDNN run the convs and ReLU without reordering (a train-mode
+    BatchNorm there takes the plain sums of nets/batchnorm_stats.py); the values and the flattened
+    feature order are the same in either format.
     """
     return x.contiguous(memory_format=torch.channels_last) if channels_last else x
 
@@ -135,7 +136,7 @@ class BatchNormConvEncoder(nn.Module):
             else:
                 h = torch.relu_(out)  # in place, as in ConvEncoder
             # BatchNorm in train mode on one reduction shared with Eq. 9: its own kernel in eager fp32
-            # NCHW, the plain fp32 sums in every other layout and under compile (batchnorm_stats), so
+            # NCHW on CPU, the plain fp32 sums elsewhere and under compile (batchnorm_stats), so
             # Eq. 9 compares what BatchNorm normalized with, and the same sums serve when Eq. 9 is off
             if norm.training and (with_stats or not native_stats_are_exact(h)):
                 h, mean, var = batch_norm_with_stats(h, norm, track_running)
