@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import atexit
+import functools
 import shutil
 import tempfile
 from pathlib import Path
@@ -52,30 +53,32 @@ def in_tmp(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     return tmp_path
 
 
-_STORE_TEMPLATE: list[Path] = []
+@functools.cache
+def _empty_store_template() -> Path:
+    """An empty MLflow SQLite store, made once per test process in a folder of its own (MLflow names
+    the Default experiment's artifact folder after the cwd), removed at exit."""
+    folder = Path(tempfile.mkdtemp(prefix="mlflow-template-"))
+    atexit.register(shutil.rmtree, folder, ignore_errors=True)
+    mp = pytest.MonkeyPatch()
+    mp.chdir(folder)
+    try:
+        mlflow.MlflowClient(f"sqlite:///{folder / 'mlflow.db'}").search_experiments()
+    finally:
+        mp.undo()
+    return folder / "mlflow.db"
 
 
 def seed_mlflow_store(launch: Path) -> None:
-    """An empty MLflow SQLite store at ``launch/mlflow.db`` (unless one is there), copied from one this
-    test process made once. A new store's schema is made by MLflow's migrations, 3 s alone, and most
+    """An empty MLflow SQLite store at ``launch/mlflow.db`` (unless one is there), copied from
+    ``_empty_store_template``. A new store's schema is made by MLflow's migrations, 3 s alone, and most
     system tests start from a new store; the copy holds the schema and MLflow's Default experiment
     (whose artifact location names the template's folder; the runs log to their own experiment), and
     the run finds it as it would find a user's store. Making a store from nothing is test_store_race's
     subject, and the first run of test_resume's uninterrupted fixture, the MLflow-server pair, the
     pipeline cell and the GPU check's dry run each make theirs."""
-    if not _STORE_TEMPLATE:
-        folder = Path(tempfile.mkdtemp(prefix="mlflow-template-"))
-        atexit.register(shutil.rmtree, folder, ignore_errors=True)
-        mp = pytest.MonkeyPatch()
-        mp.chdir(folder)  # MLflow names the Default experiment's artifact folder after the cwd
-        try:
-            mlflow.MlflowClient(f"sqlite:///{folder / 'mlflow.db'}").search_experiments()
-        finally:
-            mp.undo()
-        _STORE_TEMPLATE.append(folder / "mlflow.db")
     launch.mkdir(parents=True, exist_ok=True)
     if not (launch / "mlflow.db").exists():
-        shutil.copyfile(_STORE_TEMPLATE[0], launch / "mlflow.db")
+        shutil.copyfile(_empty_store_template(), launch / "mlflow.db")
 
 
 def tiny_run(launch: Path, overrides: list[str]):
