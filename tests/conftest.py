@@ -99,9 +99,11 @@ def tiny_run(launch: Path, overrides: list[str]):
 
 # The finished tiny DrQ-v2 run several modules read (test_train_e2e, test_eval_videos,
 # test_concurrent_eval): evaluations at frames 0 and 1000, each recording a video at a larger render
-# size than the env's pixels. Those files run on one xdist worker (SharedRunScheduling), so that the
-# run is made once per test session, not once per worker.
-FINISHED_TINY = ["eval_every_frames=1000", "video.every_evals=1", "video.render_size=96"]
+# size than the env's pixels, which are 48 px (SMALL_PIXELS: the subject is the run's tracking,
+# videos and evaluation, not the 84 px network, which test_drqv2, the SAC/DDPG runs and CI's smokes
+# train). Those files run on one xdist worker (SharedRunScheduling), so that the run is made once
+# per test session, not once per worker.
+FINISHED_TINY = ["eval_every_frames=1000", "video.every_evals=1", "video.render_size=96", *SMALL_PIXELS]
 
 
 @pytest.fixture(scope="session")

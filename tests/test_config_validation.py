@@ -179,23 +179,25 @@ _HYDRA_COULD_NOT = "Hydra could not compose the config (above); nothing was writ
         ("+seed=3", "Could not append to config. An item is already at 'seed'", _HYDRA_COULD_NOT),
     ],
 )
-@pytest.mark.system
-def test_a_config_hydra_cannot_compose_exits_2_and_writes_nothing(override, listing, last_line, tmp_path):
+def test_a_config_hydra_cannot_compose_exits_2_and_writes_nothing(
+    override, listing, last_line, tmp_path, monkeypatch, capsys
+):
     """Hydra's own message (the listing of the group's options) is kept; the closing line and the exit
-    code are ours: for an unknown choice, the line names it and the choices there are."""
-    env = {k: v for k, v in os.environ.items() if k not in ("MLFLOW_TRACKING_URI", "HYDRA_FULL_ERROR")}
-    proc = subprocess.run(
-        [sys.executable, "-m", "shiftnorm.train", override],
-        cwd=tmp_path,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert proc.returncode == 2, proc.stderr
-    assert listing in proc.stderr
-    assert proc.stderr.rstrip().splitlines()[-1] == f"shiftnorm-train: {last_line}"
-    assert "Traceback" not in proc.stderr
+    code are ours: for an unknown choice, the line names it and the choices there are. The console
+    script's entry point in-process (a process of its own is ~7 s of imports; the test above runs one)."""
+    from shiftnorm.train import main
+
+    monkeypatch.chdir(tmp_path)
+    for name in ("MLFLOW_TRACKING_URI", "HYDRA_FULL_ERROR"):
+        monkeypatch.delenv(name, raising=False)
+    monkeypatch.setattr(sys, "argv", ["shiftnorm-train", override])
+    with pytest.raises(SystemExit) as exc:
+        main()
+    stderr = capsys.readouterr().err
+    assert exc.value.code == 2, stderr
+    assert listing in stderr
+    assert stderr.rstrip().splitlines()[-1] == f"shiftnorm-train: {last_line}"
+    assert "Traceback" not in stderr
     assert list(tmp_path.iterdir()) == []
 
 

@@ -17,7 +17,7 @@ from shiftnorm.envs.dmc import DMCPixels, RenderEffects
 from shiftnorm.evaluate import main as eval_main
 from shiftnorm.runtime.videos import VideoSchedule, decode_frames, encode_mp4
 
-from .conftest import FINISHED_TINY, tiny_run
+from .conftest import FINISHED_TINY, compose_config, tiny_run
 
 EPISODE_STEPS = 1000 // 2  # a DMC episode is 1000 frames; the tiny runs' action repeat is 2
 VIDEO_FRAMES = EPISODE_STEPS + 1  # the reset frame, then one per env step
@@ -140,23 +140,22 @@ def test_shiftnorm_eval_reproduces_the_last_evaluation(video_runs, monkeypatch, 
     assert eval_run.data.metrics["eval/episode_reward"] == pytest.approx(last.value, abs=1e-9)
     assert eval_run.data.tags["weights"] == "last_eval"
     video = Path(client.download_artifacts(eval_run.info.run_id, "videos/step_1000.mp4", str(launch / "dl")))
-    assert decode_frames(video).shape == (VIDEO_FRAMES, 84, 84, 3)  # the env's own pixels
+    size = compose_config(FINISHED_TINY).env.image_size
+    assert size == 48 and decode_frames(video).shape == (VIDEO_FRAMES, size, size, 3)  # the env's own pixels
 
 
 @pytest.mark.system
 def test_shiftnorm_eval_by_training_run_id_uses_the_final_weights(video_runs, monkeypatch, capsys):
     """By run id: the final.ckpt artifact; its weights (one update past the last evaluation) act on
     the seed's first evaluation episodes. The same weights, acting here by hand, give the same return."""
-    from shiftnorm.train import EVAL_SEED_OFFSET
+    from shiftnorm.train import EVAL_SEED_OFFSET, make_env
 
     cfg, (launch, outcome, _), _ = video_runs
     monkeypatch.chdir(launch)
     monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
     eval_main([f"run_id={outcome.run_id}", "episodes=1", "video=false"])
     out = capsys.readouterr().out
-    env = DMCPixels(
-        "cartpole_swingup", seed=cfg.seed + EVAL_SEED_OFFSET, render=RenderEffects(**cfg.env.render)
-    )
+    env = make_env(cfg, cfg.seed + EVAL_SEED_OFFSET)
     agent = outcome.agent.to("cpu").eval()
     with torch.no_grad():
         expected = run_episodes(env, agent.act, 1, 1000 // 2).returns[0]

@@ -297,7 +297,9 @@ def test_the_command_runs_each_agent_and_the_random_policy_and_fails_below_thres
         "task.num_train_frames=1000",
         "agent.loop.num_seed_frames=400",
         "agent.replay.batch_size=8",
-        "eval_every_frames=500",
+        # evaluations at frames 0 and 1000 only: two are what score_last_evals=2 averages, and
+        # evaluation is most of a tiny run (1000 frames an episode)
+        "eval_every_frames=1000",
         "num_eval_episodes=1",
         "log_every_frames=100",
     ]
@@ -317,21 +319,17 @@ def test_the_command_runs_each_agent_and_the_random_policy_and_fails_below_thres
     for name in ("random-s1", "drqv2-s1"):
         with (work / "curves" / f"{name}.csv").open() as f:
             rows = list(csv.DictReader(f))
-        assert [int(r["frame"]) for r in rows] == [0, 500, 1000]
+        assert [int(r["frame"]) for r in rows] == [0, 1000]
         # cartpole_swingup's reward is in [0, 1] per frame, 1000 frames an episode
         assert all(0.0 <= float(r["eval_return"]) <= 1000.0 for r in rows)
 
 
-@pytest.mark.system
-def test_the_command_rejects_an_agent_without_threshold(tmp_path: Path) -> None:
-    proc = subprocess.run(
-        [sys.executable, "-m", "shiftnorm.learn_check", "--agents", "sac", "--work", str(tmp_path)],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
-    assert proc.returncode == 2
-    assert proc.stderr.strip().splitlines() == [
+def test_the_command_rejects_an_agent_without_threshold(tmp_path: Path, capsys) -> None:
+    """The console script's entry point, in-process (a process of its own costs ~8 s of imports)."""
+    with pytest.raises(SystemExit) as exc:
+        main(["--agents", "sac", "--work", str(tmp_path / "work")])
+    assert exc.value.code == 2
+    assert capsys.readouterr().err.strip().splitlines() == [
         "shiftnorm-learn-check: --agents sac: no threshold (allowed: drqv2, shiftnorm)"
     ]
     assert not list(tmp_path.iterdir())  # nothing written

@@ -72,6 +72,7 @@ def test_two_concurrent_trainings_arrive_whole_on_one_server(server, tmp_path):
         *SMALL_PIXELS,
         "resume=never",
         "mlflow.experiment_name=shared",
+        "eval_every_frames=1000",  # evaluations at frames 0 and 1000 (an evaluation is a 1000-frame episode)
     ]
     # one run names the server in its config, the other through the environment variable
     procs = [
@@ -94,7 +95,7 @@ def test_two_concurrent_trainings_arrive_whole_on_one_server(server, tmp_path):
         assert run.info.status == "FINISHED"
         assert run.data.params["seed"] == run.data.tags["seed"]
         evals = client.get_metric_history(run.info.run_id, "eval/episode_reward")
-        assert [m.step for m in evals] == [0, 500, 1000]
+        assert [m.step for m in evals] == [0, 1000]
         losses = client.get_metric_history(run.info.run_id, "train/critic_loss")
         # the first update after the 400 seed frames, then every log_every_frames (100) to the end
         steps = [m.step for m in losses]

@@ -121,6 +121,11 @@ def test_the_gpu_recipe_trains_at_toy_size_and_the_ui_serves_its_shift(tmp_path)
         *TINY,
         *SMALL_PIXELS,
         "task=cartpole_swingup",
+        # 800 frames, evaluated at 0 and 800 only (an evaluation is a 1000-frame episode), logged every
+        # 50: 100 updates and 8 logged values of each shift metric, where 1000 frames gave 150 and 7
+        "task.num_train_frames=800",
+        "eval_every_frames=800",
+        "log_every_frames=50",
     ]
     seed_mlflow_store(tmp_path)
     done = subprocess.run(train, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=900)
@@ -133,7 +138,7 @@ def test_the_gpu_recipe_trains_at_toy_size_and_the_ui_serves_its_shift(tmp_path)
     served = _served_by_mlflow_ui(tmp_path, run.info.run_id, env)
     for key in SHIFT_METRICS:
         stored = client.get_metric_history(run.info.run_id, key)
-        assert len(served[key]) == len(stored) >= 5, key  # one value every log_every_frames (100)
+        assert len(served[key]) == len(stored) >= 5, key  # one value every log_every_frames (50)
         assert [m["value"] for m in served[key]] == [m.value for m in stored], key
     # pixels: σ starts at sigma_init (2.582 px) and μ at 0, and each drift is the distance from there
     sigma0 = compose_config(["agent=shiftnorm"]).agent.model.sigma_init

@@ -93,7 +93,8 @@ def test_checkpoint_round_trip(finished_run):
     loaded = DrQV2.load_from_checkpoint(ckpt, map_location="cpu", weights_only=False)
     for (name, a), (_, b) in zip(agent.state_dict().items(), loaded.state_dict().items(), strict=True):
         torch.testing.assert_close(a.cpu(), b, msg=name)
-    obs = np.random.default_rng(0).integers(0, 256, (9, 84, 84), dtype=np.uint8)
+    size = finished_run[0].env.image_size
+    obs = np.random.default_rng(0).integers(0, 256, (9, size, size), dtype=np.uint8)
     np.testing.assert_array_equal(agent.act(obs, 10**6, True), loaded.act(obs, 10**6, True))
     opt_states = torch.load(ckpt, map_location="cpu", weights_only=False)["optimizer_states"]
     assert len(opt_states) == 3  # encoder, critic, actor
