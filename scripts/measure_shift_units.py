@@ -39,6 +39,7 @@ def train(work: Path, units: str, optimizer: str, seed: int, updates: int, extra
     overrides = [
         "agent=shiftnorm",
         "preset=learn_check",
+        "perf.cpu_mode=manual",  # the measured table is fp32 eager whatever the CPU
         "trainer.precision=32-true",  # fp32: the fast path on AVX2 (bf16 is emulated there)
         f"agent.model.shift_units={units}",
         f"agent.model.aug_optimizer={optimizer}",

@@ -291,8 +291,9 @@ def test_the_command_runs_each_agent_and_the_random_policy_and_fails_below_thres
     OmegaConf.save(OmegaConf.create(config), tmp_path / "check.yaml")
     tiny = [
         *CHEAP_PIXELS,
-        # the preset's bf16 takes slow fallback kernels on a CPU without native bf16 (this test's
-        # subject is the command, not the precision; tests/test_fast_modes.py checks bf16's values)
+        # fp32 eager, not the preset's perf.cpu_mode=auto, which compiles on a CPU with native bf16
+        # (this test's subject is the command, not the mode; tests/test_cpu_mode.py checks auto's)
+        "perf.cpu_mode=manual",
         "trainer.precision=32-true",
         "task.num_train_frames=1000",
         "agent.loop.num_seed_frames=400",

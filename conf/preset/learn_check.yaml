@@ -3,8 +3,9 @@
 # cores finish in ~25 minutes for DrQ-v2. NOT a paper setting; its deviations: 48x48 images (Table 3:
 # 84), batch 64 (Table 3: 256), 2000 seed frames (Table 3: 4000; with num_expl_steps 1000 and
 # hidden_dim 256 (Table 3: 1024) for the learners, set in conf/learn_check.yaml), 60k frames, shadows
-# off (other pixels), bf16 autocast and channels-last (the fast CPU mode), 3 evaluation episodes every
-# 10k frames on their own thread (F.1: 10 every 20k).
+# off (other pixels), the CPU's fast mode (perf.cpu_mode=auto: bf16 + channels-last + compile with
+# native bf16, else fp32 eager; shiftnorm.runtime.cpu_mode), 3 evaluation episodes every 10k frames on
+# their own thread (F.1: 10 every 20k).
 task:
   num_train_frames: 60000
 agent:
@@ -16,10 +17,8 @@ env:
   image_size: 48
   render:
     shadows: false
-trainer:
-  precision: bf16-mixed
 perf:
-  channels_last: true
+  cpu_mode: auto  # was bf16-mixed + channels-last until 2026-12-21 (calibrated so on AMX, eager)
   concurrent_eval: true
 eval_every_frames: 10000
 num_eval_episodes: 3

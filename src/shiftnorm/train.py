@@ -44,6 +44,7 @@ from shiftnorm.runtime.checkpoints import (
     resolve_resume,
     write_status,
 )
+from shiftnorm.runtime.cpu_mode import apply_cpu_mode
 from shiftnorm.runtime.progress import FrameProgressBar, quiet_library_output, summary_line
 from shiftnorm.runtime.stop_signals import ReclaimSignals, StopOnSignal
 from shiftnorm.runtime.sweep_summary import BadInput, in_multirun, run_cell
@@ -209,6 +210,7 @@ def train(cfg: DictConfig, run_dir: Path, launch_dir: Path, resume_from: Path | 
     """Fit one run (new, or continued from ``resume_from``) and record how it ended."""
     saved = load_checkpoint_meta(resume_from) if resume_from is not None else None
     file_log = _log_to_file(run_dir)
+    _resolve_cpu_mode(cfg)  # before anything reads the precision and perf.* the run records
     logger = _open_mlflow_run(cfg, run_dir, launch_dir, saved, resume_from)
     run_id = logger.run_id
     ckpt_dir = launch_dir / cfg.checkpoint.dir / run_id
@@ -258,6 +260,13 @@ def train(cfg: DictConfig, run_dir: Path, launch_dir: Path, resume_from: Path | 
     file_log.close()
     signals.hand_over()  # a preempted submitit job: its handler requeues the job and exits here
     return Outcome(status, run_id, agent, stream.frames, exit_code)
+
+
+def _resolve_cpu_mode(cfg: DictConfig) -> None:
+    """perf.cpu_mode=auto: set the CPU's fastest mode in ``cfg`` and say which and why."""
+    line = apply_cpu_mode(cfg, accelerator_device(cfg.trainer.accelerator).type)
+    if line:
+        log.info("%s", line)
 
 
 def _log_to_file(run_dir: Path) -> logging.FileHandler:
@@ -350,6 +359,8 @@ def run(cfg: DictConfig, launch_dir: Path) -> Outcome:
         for line in exc.errors:
             print(f"shiftnorm-train: invalid config: {line}", file=sys.stderr)
         raise BadInput("invalid config: " + "; ".join(exc.errors)) from None
+    # the precision a checkpoint is compared with is the one this run would take (train() logs why)
+    apply_cpu_mode(cfg, accelerator_device(cfg.trainer.accelerator).type)
     try:
         resume_from = resolve_resume(cfg.resume, launch_dir / cfg.checkpoint.dir)
         if resume_from is not None:

@@ -49,6 +49,7 @@ from shiftnorm.bench.modes import (
     CPU_UPDATE_MODES,
     GPU_E2E_MODES,
     GPU_UPDATE_MODES,
+    cpu_mode_summary,
     mode_overrides,
 )
 from shiftnorm.bench.printing import print_projection, print_report
@@ -133,6 +134,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         result["replay"] = bench_replay(rec, args.batch_size, args.replay_capacity, samples=10)
     if "updates" not in skip:
         result["updates"] = bench_updates(rec, agents, modes, args.task, args.batch_size, args.updates)
+    if not torch.cuda.is_available():  # perf.cpu_mode applies to CPU runs only
+        result["cpu_mode"] = cpu_mode_summary(result.get("updates"))
     if "e2e" not in skip:
         e2e_agents = [a for a in (args.e2e_agents or args.agents).split(",") if a]
         result["e2e"] = bench_e2e(

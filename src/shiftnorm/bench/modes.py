@@ -39,3 +39,21 @@ def unavailable(mode: str) -> str | None:
         if needs_cuda:
             return f"skipped: {', '.join(needs_cuda)} needs CUDA"
     return None
+
+
+def cpu_mode_summary(updates: dict | None, cpu_flags: list[str] | None = None) -> dict:
+    """What ``perf.cpu_mode=auto`` takes on this CPU, and its measured gain where the update section
+    timed both it and fp32 eager: each agent's seconds per update in that mode over fp32's."""
+    from shiftnorm.runtime.cpu_mode import choose_cpu_execution, this_cpu_flags
+
+    flags = this_cpu_flags() if cpu_flags is None else cpu_flags
+    chosen = choose_cpu_execution(flags)
+    rows = [r for r in (updates or {}).get("rows", []) if r.get("status") == "ok"]
+    seconds = {(r["agent"], r["mode"]): r["seconds_per_update"] for r in rows}
+    agents = list(dict.fromkeys(r["agent"] for r in rows))
+    gain = {
+        a: round(seconds[(a, chosen.mode)] / seconds[(a, "fp32")], 3)
+        for a in agents
+        if (a, chosen.mode) in seconds and (a, "fp32") in seconds and seconds[(a, "fp32")] > 0
+    }
+    return {"cpu_flags": flags, "mode": chosen.mode, "why": chosen.why, "x_fp32": gain}

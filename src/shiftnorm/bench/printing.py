@@ -85,6 +85,16 @@ def print_updates(up: dict[str, Any]) -> None:
     )
 
 
+def print_cpu_mode(cm: dict[str, Any]) -> None:
+    measured = ", ".join(f"{agent} {x:.2f}x" for agent, x in cm["x_fp32"].items())
+    gain = (
+        f"measured here: {measured} of fp32 eager's time per update"
+        if measured
+        else f"its gain is not measured here (add --modes fp32,{cm['mode']})"
+    )
+    print(f"\nperf.cpu_mode=auto on this CPU takes {cm['mode']} ({cm['why']}); {gain}")
+
+
 def print_e2e(e2e: dict[str, Any]) -> None:
     print(f"\nend to end, {e2e['task']}, batch {e2e['batch_size']}, {e2e['updates']} updates, no evaluation")
     print_table(
@@ -145,6 +155,8 @@ def print_report(result: dict[str, Any]) -> None:
         print_replay(result["replay"])
     if "updates" in result:
         print_updates(result["updates"])
+    if "cpu_mode" in result:
+        print_cpu_mode(result["cpu_mode"])
     if "e2e" in result:
         print_e2e(result["e2e"])
     if "threads" in result:

@@ -22,6 +22,7 @@ from typing import Any
 
 from shiftnorm.agents.execution import COMPILE_MODES
 from shiftnorm.replay.storage import FRAME_LOCATIONS
+from shiftnorm.runtime.cpu_mode import CPU_MODES
 
 
 @dataclass(frozen=True)
@@ -209,6 +210,9 @@ class PerfConfig:
     # evaluations on a thread of their own, acting with a snapshot of the weights taken at the
     # evaluation frame, while training goes on (shiftnorm.data.eval_worker); the same returns
     concurrent_eval: bool = False
+    # auto: on a CPU, trainer.precision, channels_last and compile are set to the mode measured
+    # fastest for the CPU's instruction set (shiftnorm.runtime.cpu_mode); manual: as set
+    cpu_mode: str = setting("manual", one_of(CPU_MODES))
 
 
 @dataclass(kw_only=True)
