@@ -30,6 +30,7 @@ stages:
       - src/shiftnorm/replay
       - src/shiftnorm/runtime/__init__.py
       - src/shiftnorm/runtime/checkpoints.py
+      - src/shiftnorm/runtime/cpu_mode.py
       - src/shiftnorm/runtime/environment.py
       - src/shiftnorm/runtime/memory.py
       - src/shiftnorm/runtime/progress.py
