@@ -38,3 +38,25 @@ score_last_evals: 2
 # an agent passes when at least this many of its seeds reach its threshold (null: every seed). Two
 # seeds give no spread to choose k from; the 5-seed calibration with blind and broken controls has not run
 min_passing_seeds: null
+# Negative controls (src/shiftnorm/learn_check_controls.py): the same command on this code with one
+# patch applied, judged against its agent's threshold; the check fails if a control reaches it (then
+# it cannot tell that broken build from a healthy one). A control whose run fails (NaN) is caught.
+# Not yet run: their returns, and so the margin between them and the threshold, are unmeasured.
+controls:
+  blind:
+    agent: drqv2
+    patch: learn_check_controls/blind-batch-shuffle.patch
+    breaks: each sampled transition's observations are another transition's of the batch (acting sees the pixels)
+  action_one_step_off:
+    agent: drqv2
+    patch: learn_check_controls/action-one-step-off.patch
+    breaks: each transition's action is the one taken a step later
+  no_bootstrap_discount:
+    agent: drqv2
+    patch: learn_check_controls/no-bootstrap-discount.patch
+    breaks: the n-step target bootstraps with discount 1 instead of gamma^n
+  actor_sign:
+    agent: drqv2
+    patch: learn_check_controls/actor-sign.patch
+    breaks: the actor minimizes Q (the maximal break; runs F2 and O in docs/learning-check.md)
+control_seeds: [1]  # null: the learners' seeds; one seed keeps the whole check near 3 hours

@@ -244,6 +244,7 @@ def test_no_train_judges_the_newest_runs_in_the_store_and_passes_them(tmp_path: 
     import mlflow
 
     config = {**CHECK, "agents": ["drqv2"], "seeds": [1], "agent_overrides": {}}
+    config |= {"controls": {"blind": CHECK["controls"]["blind"]}, "control_seeds": [1]}
     OmegaConf.save(OmegaConf.create(config), tmp_path / "check.yaml")
     work = tmp_path / "work"
     work.mkdir()
@@ -254,16 +255,20 @@ def test_no_train_judges_the_newest_runs_in_the_store_and_passes_them(tmp_path: 
     _log_run(client, experiment, "drqv2-cartpole_swingup-s1", [(0, 25.0)], "FAILED")
     curve = [(0, 25.0), (10000, 190.0), (20000, 200.0)]  # scores 195: the mean of its last 2
     _log_run(client, experiment, "drqv2-cartpole_swingup-s1", curve, "FINISHED")
+    # the blind control, below drqv2's threshold: a broken build the check tells apart
+    _log_run(client, experiment, "control-blind-cartpole_swingup-s1", [(0, 25.0), (20000, 70.0)], "FINISHED")
     main(["--config", str(tmp_path / "check.yaml"), "--work", str(work), "--no-train", "num_eval_episodes=1"])
     out = capsys.readouterr().out
-    assert "learning check passed (2 runs" in out
+    assert "learning check passed (3 runs" in out
     report = json.loads((work / "learn-check.json").read_text())
     assert report["passed"] and report["failures"] == []
     assert 70.0 < report["saturated_push_return"]["1"] < 80.0  # cartpole_swingup's +-1 push, as measured
     assert [(r["agent"], r["status"], r["curve"][-1][1], r["score"]) for r in report["runs"]] == [
         ("random", "FINISHED", 22.0, 21.0),
         ("drqv2", "FINISHED", 200.0, 195.0),
+        ("blind", "FINISHED", 70.0, 47.5),
     ]
+    assert report["runs"][2]["control_of"] == "drqv2"
     with (work / "curves" / "drqv2-s1.csv").open() as f:
         assert [(int(r["frame"]), float(r["eval_return"])) for r in csv.DictReader(f)] == curve
 
@@ -282,6 +287,7 @@ def test_the_command_runs_each_agent_and_the_random_policy_and_fails_below_thres
         "seeds": [1],
         "thresholds": {"drqv2": 1.0e6},
         "agent_overrides": {},
+        "controls": {},  # tests/test_learning_check_controls.py runs a control's copy of the code
         "learner_overrides": [
             "agent.model.num_expl_steps=100",
             "agent.model.hidden_dim=32",
@@ -331,7 +337,7 @@ def test_the_command_rejects_an_agent_without_threshold(tmp_path: Path, capsys) 
         main(["--agents", "sac", "--work", str(tmp_path / "work")])
     assert exc.value.code == 2
     assert capsys.readouterr().err.strip().splitlines() == [
-        "shiftnorm-learn-check: --agents sac: no threshold (allowed: drqv2, shiftnorm)"
+        "shiftnorm-learn-check: --agents sac: no threshold (allowed: drqv2, shiftnorm, random)"
     ]
     assert not list(tmp_path.iterdir())  # nothing written
 

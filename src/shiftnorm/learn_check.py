@@ -1,15 +1,17 @@
 """The learning check (`shiftnorm-learn-check`, `make learn-check`): does the whole loop learn?
 
 It trains each agent of ``conf/learn_check.yaml`` on each of its seeds with the real command
-(``python -m shiftnorm.train``: env, replay, stream, module, MLflow), and the uniform random policy
-(``agent=random``) on the same task and seeds. Each run's evaluation curve is read back from its MLflow
-run and written as a CSV. A run scores the mean of its last ``score_last_evals`` evaluations. The
-check passes when every run finished, at least ``min_passing_seeds`` (null: all) of each agent's runs
-reach its threshold, every threshold is at least ``min_ratio_over_random`` times the random
-policy's mean evaluation return on that seed, and above the return of the constant actions named by
-``beat_constant_actions``. Exit 0 on pass, 1 on fail, 2 on bad arguments.
+(``python -m shiftnorm.train``: env, replay, stream, module, MLflow), the uniform random policy
+(``agent=random``) on the same task and seeds, and the negative controls (broken builds,
+``shiftnorm.learn_check_controls``). Each run's evaluation curve is read back from its MLflow run and
+written as a CSV. A run scores the mean of its last ``score_last_evals`` evaluations. The check
+passes when every run finished, at least ``min_passing_seeds`` (null: all) of each agent's runs reach
+its threshold, every threshold is at least ``min_ratio_over_random`` times the random policy's mean
+evaluation return on that seed and above the return of the constant actions named by
+``beat_constant_actions``, and no control reaches its agent's threshold (``shiftnorm.learn_check_judge``).
+Exit 0 on pass, 1 on fail, 2 on bad arguments.
 
-DrQ-v2 takes ~25 minutes a run on 2 CPU cores (bf16 on a CPU with native bf16), ShiftNorm ~16 at
+DrQ-v2 took ~25 minutes a run on 2 CPU cores (bf16 on a CPU with native bf16), ShiftNorm ~16 at
 its 20k frames (docs/learning-check.md). The check stays out of CI.
 """
 
@@ -22,7 +24,7 @@ import os
 import subprocess
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -30,34 +32,12 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from shiftnorm.config.compose import CONF_DIR, compose_config
-from shiftnorm.runtime.tracking import newest_run
+from shiftnorm.learn_check_controls import build_control_tree, check_controls, control_env, control_run_name
+from shiftnorm.learn_check_judge import RunResult, judge, paired_differences, summary_lines
+from shiftnorm.runtime.tracking import git_commit, newest_run
 
 EVAL_METRIC = "eval/episode_reward"
 EXPERIMENT = "learn-check"  # the MLflow experiment of the check's runs, in <work>/mlflow.db
-
-
-@dataclass
-class RunResult:
-    agent: str
-    seed: int
-    run_id: str
-    status: str
-    exit_code: int
-    wall_s: float
-    curve: list[tuple[int, float]]  # (env frame, mean evaluation return)
-
-    @property
-    def final_return(self) -> float | None:
-        return self.curve[-1][1] if self.curve else None
-
-    @property
-    def mean_return(self) -> float | None:
-        return float(np.mean([v for _, v in self.curve])) if self.curve else None
-
-    def score(self, last_evals: int) -> float | None:
-        """The mean of the last ``last_evals`` evaluation returns (one evaluation is a mean of a few
-        episodes: a single one is noisy, docs/learning-check.md)."""
-        return float(np.mean([v for _, v in self.curve[-last_evals:]])) if self.curve else None
 
 
 def load_check_config(path: Path) -> dict[str, Any]:
@@ -83,6 +63,7 @@ def load_check_config(path: Path) -> dict[str, Any]:
     missing = [a for a in cfg["agents"] if a not in cfg["thresholds"]]
     if missing:
         raise ValueError(f"{path}: thresholds has no value for {', '.join(missing)}")
+    check_controls(cfg, path)
     per_agent = cfg.setdefault("agent_overrides", {})
     unknown = [a for a in per_agent if a not in cfg["thresholds"]]
     if unknown:
@@ -91,8 +72,11 @@ def load_check_config(path: Path) -> dict[str, Any]:
     return cfg
 
 
-def train_command(check: dict[str, Any], agent: str, seed: int, work: Path, extra: list[str]) -> list[str]:
-    """The shiftnorm-train invocation of one run of the check (its Hydra overrides, in order)."""
+def train_command(
+    check: dict[str, Any], agent: str, seed: int, work: Path, extra: list[str], control: str | None = None
+) -> list[str]:
+    """The shiftnorm-train invocation of one run of the check (its Hydra overrides, in order). A
+    control runs its agent's command under its own run name."""
     overrides = [
         f"preset={check['preset']}",
         f"task={check['task']}",
@@ -102,32 +86,49 @@ def train_command(check: dict[str, Any], agent: str, seed: int, work: Path, extr
         f"mlflow.tracking_uri=sqlite:///{work.resolve()}/mlflow.db",
         f"mlflow.experiment_name={EXPERIMENT}",
     ]
+    if control is not None:
+        overrides.append(f"run_name={control_run_name(control, check['task'], seed)}")
     if agent != check["baseline"]:
         overrides += list(check.get("learner_overrides", []))
         overrides += list(check.get("agent_overrides", {}).get(agent, []))  # this agent's own budget
     return [sys.executable, "-m", "shiftnorm.train", *overrides, *extra]
 
 
-def run_one(check: dict[str, Any], agent: str, seed: int, work: Path, extra: list[str]) -> RunResult:
-    cmd = train_command(check, agent, seed, work, extra)
+def run_name(check: dict[str, Any], name: str, seed: int) -> str:
+    """The MLflow run name of the check's run ``name`` (an agent, the baseline or a control) on ``seed``."""
+    if name in check["controls"]:
+        return control_run_name(name, check["task"], seed)
+    return f"{name}-{check['task']}-s{seed}"
+
+
+def run_one(
+    check: dict[str, Any], name: str, seed: int, work: Path, extra: list[str], tree: Path | None = None
+) -> RunResult:
+    """Train the check's run ``name`` (an agent, the baseline, or a control whose patched copy of the
+    package is ``tree``) on ``seed`` and read its curve back."""
+    control = check["controls"].get(name)
+    agent = control["agent"] if control else name
+    cmd = train_command(check, agent, seed, work, extra, name if control else None)
     # The check reads its runs back from its own store: a tracking URI in the environment, which
     # shiftnorm-train would prefer to mlflow.tracking_uri, would send them elsewhere.
     env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
     env.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # no spin-waiting if something else shares the cores
     env.setdefault("MUJOCO_GL", "egl")
-    log_path = work / f"{agent}-s{seed}.log"
-    print(f"[learn-check] {agent} seed {seed}: {' '.join(cmd[3:])}", flush=True)
+    if control:
+        env = control_env(env, name, tree, git_commit(Path(__file__).resolve().parent))
+    log_path = work / f"{name}-s{seed}.log"
+    print(f"[learn-check] {name} seed {seed}: {' '.join(cmd[3:])}", flush=True)
     start = time.monotonic()
     with log_path.open("w") as log_file:
         proc = subprocess.run(cmd, cwd=work, env=env, stdout=log_file, stderr=subprocess.STDOUT, check=False)
     wall = time.monotonic() - start
-    run_id, status, curve = read_newest_run(work, f"{agent}-{check['task']}-s{seed}")
+    run_id, status, curve = read_newest_run(work, run_name(check, name, seed))
     print(
-        f"[learn-check] {agent} seed {seed}: {status}, exit {proc.returncode}, {wall / 60:.1f} min, "
+        f"[learn-check] {name} seed {seed}: {status}, exit {proc.returncode}, {wall / 60:.1f} min, "
         f"final eval return {curve[-1][1] if curve else float('nan'):.1f} (log: {log_path})",
         flush=True,
     )
-    return RunResult(agent, seed, run_id, status, proc.returncode, wall, curve)
+    return RunResult(name, seed, run_id, status, proc.returncode, wall, curve, agent if control else None)
 
 
 def read_newest_run(work: Path, run_name: str) -> tuple[str, str, list[tuple[int, float]]]:
@@ -181,91 +182,69 @@ def write_curve(result: RunResult, folder: Path) -> Path:
     return path
 
 
-def judge(check: dict[str, Any], results: list[RunResult], constant: dict[int, float]) -> list[str]:
-    """The check's failures, one line each (empty: passed). ``constant``: seed -> the return of the
-    constant actions every threshold must exceed (``beat_constant_actions``, see ``conclude``).
-    The random policy does not learn, so its return is the mean over all its evaluations: the
-    final one alone is a 3-episode mean that ranged 17-122 across one run (docs/learning-check.md).
-    A learner's run scores the mean of its last ``score_last_evals`` evaluations; an agent passes when
-    at least ``min_passing_seeds`` of its runs (null: all; at most the number judged) reach its
-    threshold. A run that did not finish always fails the check."""
-    failures = []
-    random_mean = {r.seed: r.mean_return for r in results if r.agent == check["baseline"]}
-    ratio = float(check["min_ratio_over_random"])
-    last = int(check.get("score_last_evals", 1))
-    scored = "final eval return" if last == 1 else f"mean of the last {last} eval returns"
-    below: dict[str, list[str]] = {}
-    judged: dict[str, int] = {}
-    for r in results:
-        if r.status != "FINISHED" or r.final_return is None:
-            failures.append(
-                f"{r.agent} seed {r.seed}: run {r.status} (exit {r.exit_code}), no final evaluation"
-            )
-            continue
-        if r.agent == check["baseline"]:
-            continue
-        threshold = float(check["thresholds"][r.agent])
-        base = random_mean.get(r.seed)
-        if base is not None and threshold < ratio * max(base, 0.0):
-            failures.append(
-                f"{r.agent}: threshold {threshold:g} is below {ratio:g}x the random policy's mean "
-                f"eval return {base:.1f} on seed {r.seed}; the check cannot tell learning from chance"
-            )
-        blind = constant.get(r.seed)
-        if blind is not None and threshold <= blind:
-            failures.append(
-                f"{r.agent}: threshold {threshold:g} is not above {blind:.1f}, what a constant action "
-                f"scores on seed {r.seed}; reaching it does not show a policy that looks at the pixels"
-            )
-        judged[r.agent] = judged.get(r.agent, 0) + 1
-        score = r.score(last)
-        if score < threshold:
-            below.setdefault(r.agent, []).append(
-                f"{r.agent} seed {r.seed}: {scored} {score:.1f} < threshold {threshold:g}"
-            )
-    k = check.get("min_passing_seeds")
-    for agent, n in judged.items():
-        need = n if k is None else min(int(k), n)
-        reached = n - len(below.get(agent, []))
-        if reached < need:
-            failures += below[agent]
-            if k is not None:
-                failures.append(
-                    f"{agent}: {reached} of {n} seeds reached its threshold; at least {need} must"
-                )
-    return failures
-
-
-def summary_lines(check: dict[str, Any], results: list[RunResult]) -> list[str]:
-    lines = [f"{'agent':<12}{'seed':>5}{'score':>14}{'threshold':>11}{'minutes':>9}  curve (frame: return)"]
-    last = int(check.get("score_last_evals", 1))
-    for r in results:
-        baseline_mean = f"mean {r.mean_return:.1f}" if r.agent == check["baseline"] and r.curve else "-"
-        threshold = check["thresholds"].get(r.agent, baseline_mean)  # the random policy: its mean
-        score = "-" if r.final_return is None else f"{r.score(last):.1f}"
-        points = ", ".join(f"{f // 1000}k: {v:.0f}" for f, v in r.curve)
-        lines.append(f"{r.agent:<12}{r.seed:>5}{score:>14}{threshold!s:>11}{r.wall_s / 60:>9.1f}  {points}")
-    return lines
-
-
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(
         prog="shiftnorm-learn-check",
-        description="Train each agent of the learning check on each seed, and the random policy, "
-        "and check the final evaluation returns against conf/learn_check.yaml's thresholds.",
+        description="Train each agent of the learning check on each seed, the random policy and the "
+        "broken-build controls, and judge the evaluation returns against conf/learn_check.yaml.",
     )
     parser.add_argument("--config", type=Path, default=CONF_DIR / "learn_check.yaml")
-    parser.add_argument("--agents", nargs="+", help="a subset of the config's agents (default: all)")
+    parser.add_argument(
+        "--agents",
+        nargs="*",
+        help="only these agents (the random policy by its name, random); with --agents or --controls, "
+        "only what they name runs (default: the random policy, every agent and every control)",
+    )
+    parser.add_argument("--controls", nargs="*", help="only these controls (default: see --agents)")
     parser.add_argument("--seeds", nargs="+", type=int, help="a subset of seeds (default: the config's)")
     parser.add_argument("--work", type=Path, default=Path("learn-check"), help="runs, logs and MLflow store")
     parser.add_argument("--curves", type=Path, help="where the CSV curves go (default: <work>/curves)")
     parser.add_argument(
         "--no-train",
         action="store_true",
-        help="judge the newest runs already in <work>'s MLflow store (e.g. after editing a threshold)",
+        help="judge the newest runs already in <work>'s MLflow store (e.g. after editing a threshold, or "
+        "to judge together runs made one agent or control at a time)",
     )
     parser.add_argument("overrides", nargs="*", help="extra Hydra overrides for every run (deviations)")
     return parser.parse_args(argv)
+
+
+def _refuse(message: str) -> None:
+    print(f"shiftnorm-learn-check: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
+def planned_runs(check: dict[str, Any], args: argparse.Namespace) -> list[tuple[str, int]]:
+    """(name, seed) of every run this invocation trains or judges, the baseline first: everything when
+    neither --agents nor --controls is given, else only what they name."""
+    everything = args.agents is None and args.controls is None
+    agents = list(check["agents"]) if everything else list(args.agents or [])
+    controls = list(check["controls"]) if everything else list(args.controls or [])
+    unknown = [a for a in agents if a not in check["thresholds"] and a != check["baseline"]]
+    if unknown:
+        allowed = ", ".join([*check["thresholds"], check["baseline"]])
+        _refuse(f"--agents {' '.join(unknown)}: no threshold (allowed: {allowed})")
+    unknown = [c for c in controls if c not in check["controls"]]
+    if unknown:
+        _refuse(f"--controls {' '.join(unknown)}: no such control (allowed: {', '.join(check['controls'])})")
+    seeds = args.seeds or list(check["seeds"])
+    control_seeds = args.seeds or list(check["control_seeds"])
+    learners = [a for a in agents if a != check["baseline"]]
+    baseline_seeds = sorted(
+        set(seeds if (learners or check["baseline"] in agents) else [])
+        | set(control_seeds if controls else [])
+    )
+    runs = [(check["baseline"], seed) for seed in baseline_seeds]
+    runs += [(agent, seed) for agent in learners for seed in seeds]
+    runs += [(control, seed) for control in controls for seed in control_seeds]
+    return runs
+
+
+def read_result(check: dict[str, Any], work: Path, name: str, seed: int) -> RunResult:
+    """The newest run of ``name`` on ``seed`` in the check's store, as a result (not trained now)."""
+    run_id, status, curve = read_newest_run(work, run_name(check, name, seed))
+    control = check["controls"].get(name)
+    return RunResult(name, seed, run_id, status, 0, 0.0, curve, control["agent"] if control else None)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -273,31 +252,36 @@ def main(argv: list[str] | None = None) -> None:
     try:
         check = load_check_config(args.config)
     except (OSError, ValueError) as exc:
-        print(f"shiftnorm-learn-check: {exc}", file=sys.stderr)
-        sys.exit(2)
-    agents = args.agents or list(check["agents"])
-    unknown = [a for a in agents if a not in check["thresholds"]]
-    if unknown:
-        allowed = ", ".join(check["thresholds"])
-        print(
-            f"shiftnorm-learn-check: --agents {' '.join(unknown)}: no threshold (allowed: {allowed})",
-            file=sys.stderr,
-        )
-        sys.exit(2)
-    seeds = args.seeds or list(check["seeds"])
-    args.work.mkdir(parents=True, exist_ok=True)
+        _refuse(str(exc))
+    runs = planned_runs(check, args)
+    if not runs:
+        _refuse("--agents and --controls name no run")
+    trees: dict[str, Path] = {}
+    if not args.no_train:
+        args.work.mkdir(parents=True, exist_ok=True)
+        try:  # every control's patch applies before anything trains
+            for name in dict.fromkeys(n for n, _ in runs if n in check["controls"]):
+                trees[name] = build_control_tree(name, check["controls"][name], args.work)
+        except ValueError as exc:
+            _refuse(str(exc))
     curves = args.curves or args.work / "curves"
+    # the random policy does not learn: unless named, a finished run of it per seed serves later
+    # invocations (the check run one agent or control at a time)
+    baseline_named = args.agents is None or check["baseline"] in args.agents
     results = []
-    for agent in [check["baseline"], *agents]:
-        for seed in seeds:
-            if args.no_train:
-                run_id, status, curve = read_newest_run(args.work, f"{agent}-{check['task']}-s{seed}")
-                result = RunResult(agent, seed, run_id, status, 0, 0.0, curve)
-            else:
-                result = run_one(check, agent, seed, args.work, args.overrides)
-            write_curve(result, curves)
-            results.append(result)
-    conclude(check, results, seeds, args.work, curves, args.overrides)
+    for name, seed in runs:
+        if args.no_train:
+            result = read_result(check, args.work, name, seed) if args.work.is_dir() else None
+            result = result or RunResult(name, seed, "", "NOT_STARTED", 0, 0.0, [])
+        elif name == check["baseline"] and not baseline_named:
+            result = read_result(check, args.work, name, seed)
+            if result.status != "FINISHED":
+                result = run_one(check, name, seed, args.work, args.overrides)
+        else:
+            result = run_one(check, name, seed, args.work, args.overrides, trees.get(name))
+        write_curve(result, curves)
+        results.append(result)
+    conclude(check, results, sorted({seed for _, seed in runs}), args.work, curves, args.overrides)
 
 
 def conclude(
@@ -315,7 +299,13 @@ def conclude(
     saturated = {seed: best_constant_action_return(check["task"], seed, episodes, levels=2) for seed in seeds}
     must_beat = saturated if check["beat_constant_actions"] == "saturated" else constant_best
     failures = judge(check, results, must_beat)
+    paired = paired_differences(check, results)
     lines = summary_lines(check, results)
+    lines += [
+        f"{pair} (score, same seeds): " + ", ".join(f"seed {seed} {d:+.1f}" for seed, d in diffs.items())
+        for pair, diffs in paired.items()
+        if diffs
+    ]
     lines += [
         f"seed {seed}: constant action +-1 (the saturated push) {saturated[seed]:.1f}, "
         f"best constant action {constant_best[seed]:.1f}"
@@ -329,6 +319,7 @@ def conclude(
         "best_constant_action_return": constant_best,
         "score_last_evals": int(check.get("score_last_evals", 1)),
         "min_passing_seeds": check.get("min_passing_seeds"),
+        "paired_differences": paired,
         "runs": [{**asdict(r), "score": r.score(int(check.get("score_last_evals", 1)))} for r in results],
     }
     (work / "learn-check.json").write_text(json.dumps(report, indent=2))
