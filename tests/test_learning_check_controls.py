@@ -15,7 +15,7 @@ import pytest
 
 import shiftnorm
 from shiftnorm.config.compose import CONF_DIR
-from shiftnorm.learn_check import load_check_config, planned_runs
+from shiftnorm.learn_check import load_check_config, planned_runs, reuses_baseline
 from shiftnorm.learn_check_controls import build_control_tree, control_env
 from shiftnorm.learn_check_judge import RunResult, judge, paired_differences
 from shiftnorm.replay.sampler import NStepSampler
@@ -143,6 +143,15 @@ def test_an_invocation_runs_everything_or_only_what_it_names() -> None:
     assert _plan(agents=["shiftnorm"], seeds=[2]) == [("random", 2), ("shiftnorm", 2)]
     assert _plan(controls=["blind"]) == [("random", 1), ("blind", 1)]
     assert _plan(agents=["random"]) == [("random", 1), ("random", 2)]
+
+
+def test_the_random_policy_s_finished_run_is_reused_only_by_a_partial_invocation() -> None:
+    def reuses(**kwargs) -> bool:
+        return reuses_baseline(CHECK, argparse.Namespace(**({"agents": None, "controls": None} | kwargs)))
+
+    assert not reuses()  # the full check runs everything afresh
+    assert reuses(controls=["blind"]) and reuses(agents=["shiftnorm"])
+    assert not reuses(agents=["random", "drqv2"])  # named: run again
 
 
 def test_an_unknown_control_or_agent_exits_2_in_one_line(capsys) -> None:

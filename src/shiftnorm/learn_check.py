@@ -240,6 +240,14 @@ def planned_runs(check: dict[str, Any], args: argparse.Namespace) -> list[tuple[
     return runs
 
 
+def reuses_baseline(check: dict[str, Any], args: argparse.Namespace) -> bool:
+    """Whether a finished random-policy run already in the store stands for this invocation's: the
+    random policy does not learn, so when the check runs one agent or control at a time, its run of a
+    seed serves every later invocation. A full check, or one that names it, runs it afresh."""
+    full = args.agents is None and args.controls is None
+    return not full and check["baseline"] not in (args.agents or [])
+
+
 def read_result(check: dict[str, Any], work: Path, name: str, seed: int) -> RunResult:
     """The newest run of ``name`` on ``seed`` in the check's store, as a result (not trained now)."""
     run_id, status, curve = read_newest_run(work, run_name(check, name, seed))
@@ -265,15 +273,13 @@ def main(argv: list[str] | None = None) -> None:
         except ValueError as exc:
             _refuse(str(exc))
     curves = args.curves or args.work / "curves"
-    # the random policy does not learn: unless named, a finished run of it per seed serves later
-    # invocations (the check run one agent or control at a time)
-    baseline_named = args.agents is None or check["baseline"] in args.agents
+    reuse_baseline = reuses_baseline(check, args)
     results = []
     for name, seed in runs:
         if args.no_train:
             result = read_result(check, args.work, name, seed) if args.work.is_dir() else None
             result = result or RunResult(name, seed, "", "NOT_STARTED", 0, 0.0, [])
-        elif name == check["baseline"] and not baseline_named:
+        elif name == check["baseline"] and reuse_baseline:
             result = read_result(check, args.work, name, seed)
             if result.status != "FINISHED":
                 result = run_one(check, name, seed, args.work, args.overrides)
