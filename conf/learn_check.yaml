@@ -41,7 +41,7 @@ min_passing_seeds: null
 # Negative controls (src/shiftnorm/learn_check_controls.py): the same command on this code with one
 # patch applied, judged against its agent's threshold; the check fails if a control reaches it (then
 # it cannot tell that broken build from a healthy one). A control whose run fails (NaN) is caught.
-# Not yet run: their returns, and so the margin between them and the threshold, are unmeasured.
+# Measured once (docs/learning-check.md, 2026-12-21): blind, seed 1, 74.8 (the saturated push); the others not yet run.
 controls:
   blind:
     agent: drqv2
