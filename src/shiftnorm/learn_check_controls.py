@@ -31,8 +31,7 @@ def control_run_name(name: str, task: str, seed: int) -> str:
 def check_controls(check: dict[str, Any], path: Path) -> None:
     """Refuse, in one line naming the key, a control without an agent that has a threshold, or without
     a patch file under the config folder; fill ``control_seeds`` (default: the learners' seeds)."""
-    controls = check.setdefault("controls", {}) or {}
-    check["controls"] = controls
+    controls = check["controls"] = check.get("controls") or {}  # absent or null: no controls
     for name, spec in controls.items():
         missing = [k for k in CONTROL_KEYS if k not in (spec or {})]
         if missing:
