@@ -180,6 +180,9 @@ def test_one_cell_writes_its_stage_outputs_and_the_report_reads_them(tmp_path, m
         "aug_lr": pytest.approx(2e-6),
         "num_seed_frames": 400,
         "update_every_steps": 2,
+        "shift_units": "pixels",
+        "image_size": 48,
+        "shift_pad": 4,
     }
     evals = _rows(folder / "eval.csv")
     assert [(int(r["frame"]), int(r["env_step"])) for r in evals] == [(0, 0), (500, 250), (1000, 500)]

@@ -468,10 +468,12 @@ def test_drqv2_published_curves_data_file() -> None:
 
 
 def test_shift_figures_state_the_drift_the_optimizer_allows(tmp_path: Path) -> None:
-    """Adam at 2e-6 bounds each component's drift by lr x updates: the page and figure say so."""
-    params = write_params(tmp_path, ["shiftnorm"], ["walker_walk"], [1, 2])
+    """Adam at 2e-6 bounds each component's drift by lr x updates in the run's unit: lr px in pixels,
+    lr x 46 px in normalized units at 84 + 2*4; the page and figure say so. A run recorded before
+    shift_units existed was optimized in pixels."""
+    params = write_params(tmp_path, ["shiftnorm"], ["walker_walk"], [1, 2, 3])
     runs = tmp_path / "runs"
-    settings = {"aug_lr": 2e-6, "num_seed_frames": 4000, "update_every_steps": 2}
+    settings = {"aug_lr": 2e-6, "num_seed_frames": 4000, "update_every_steps": 2}  # no unit recorded
     evals = linear_evals(400_000, 100_000, 1)  # shift rows at frames 0 .. 400k, moving 0.01 px per row
     write_run(
         runs,
@@ -491,13 +493,28 @@ def test_shift_figures_state_the_drift_the_optimizer_allows(tmp_path: Path) -> N
         shift=True,
         shift_optimizer={"aug_optimizer": "sgd", **settings},
     )
+    normalized = {"shift_units": "normalized", "image_size": 84, "shift_pad": 4}
+    write_run(
+        runs,
+        "shiftnorm",
+        "walker_walk",
+        3,
+        evals,
+        shift=True,
+        shift_optimizer={"aug_optimizer": "adam", **settings, **normalized},
+    )
     out = tmp_path / "report"
     main(["--params", str(params), "--runs", str(runs), "--out", str(out), "--reps", str(REPS)])
     page = (out / "README.md").read_text()
     # (400000 - 4000) frames / (2 steps x 2 frames) = 99,000 updates; 2e-6 px each: 0.198 px at most
     assert "Adam at lr 2e-06: at most ≈0.2 px per component over 99,000 updates" in page
     assert "SGD at lr 2e-06: lr × gradient per update, no a-priori bound (99,000 updates)" in page
-    assert page.count("largest observed range of μ, σ: 0.04 px") == 2
+    # 1 normalized unit = (84 + 2*4) / 2 = 46 px: 99,000 x 2e-6 x 46 = 9.108 px at most
+    assert (
+        "Adam at lr 2e-06 in normalized units (46 px each): at most ≈9.1 px per component over 99,000 updates"
+        in page
+    )
+    assert page.count("largest observed range of μ, σ: 0.04 px") == 3
     assert is_png(out / "figures" / "shift_shiftnorm-walker_walk-s1.png")
 
 

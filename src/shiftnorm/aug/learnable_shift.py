@@ -22,6 +22,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from shiftnorm.aug.random_shift import shift_by_pixels, shift_padded
+from shiftnorm.aug.shift_units import pixels_per_unit
 
 # Default sigma_0: the standard deviation of DrQ-v2's uniform integer shift on {-4..4},
 # sqrt((9^2 - 1) / 12) = 2.582 px, so ShiftNorm starts as spread out as DrQ-v2's augmentation.
@@ -30,16 +31,6 @@ DRQV2_SHIFT_STD_PAD4 = math.sqrt((9**2 - 1) / 12)
 
 def inverse_softplus(y: float) -> float:
     return y + math.log(-math.expm1(-y))
-
-
-SHIFT_UNITS = ("pixels", "normalized")
-
-
-def pixels_per_unit(units: str, image_size: int, pad: int) -> float:
-    """How many pixels one unit of mu, sigma is: 1, or half the padded image (grid_sample's [-1, 1])."""
-    if units not in SHIFT_UNITS:
-        raise ValueError(f"shift_units={units!r}: allowed 'pixels' or 'normalized'")
-    return 1.0 if units == "pixels" else (image_size + 2 * pad) / 2
 
 
 class LearnableShift(nn.Module):

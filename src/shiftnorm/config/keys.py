@@ -21,6 +21,7 @@ from dataclasses import MISSING, dataclass, field
 from typing import Any
 
 from shiftnorm.agents.execution import COMPILE_MODES
+from shiftnorm.aug.shift_units import SHIFT_UNITS
 from shiftnorm.replay.storage import FRAME_LOCATIONS
 from shiftnorm.runtime.cpu_mode import CPU_MODES
 
@@ -312,7 +313,7 @@ MODEL_RANGES: dict[str, Allowed] = {
     "lam": NON_NEGATIVE,
     "view_mixing": one_of(("features", "per_view_norm"), "'features' or 'per_view_norm'"),
     "aug_optimizer": one_of(("sgd", "adam"), "'sgd' or 'adam'"),
-    "shift_units": one_of(("pixels", "normalized"), "'pixels' or 'normalized'"),
+    "shift_units": one_of(SHIFT_UNITS, "'pixels' or 'normalized'"),
     "batchstats_ref_rate": Allowed(lambda v: 0 < v <= 1, "a number in (0, 1]"),
     "update_bn_mode": one_of(("train", "eval"), "'train' or 'eval'"),
     "log_every_frames": POSITIVE_INT,

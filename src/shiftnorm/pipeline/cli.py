@@ -101,7 +101,13 @@ SHIFT_SETTINGS = {
     "aug_lr": ("agent.model.aug_lr", float),
     "num_seed_frames": ("agent.loop.num_seed_frames", int),
     "update_every_steps": ("agent.loop.update_every_steps", int),
+    # the unit mu, sigma are optimized in and what converts it to pixels (an Adam step is ~lr units)
+    "shift_units": ("agent.model.shift_units", str),
+    "image_size": ("env.image_size", int),
+    "shift_pad": ("agent.model.shift_pad", int),
 }
+# what a run recorded before agent.model.shift_units existed was optimized in (older runs' params lack it)
+SHIFT_SETTINGS_BEFORE_UNITS = {"agent.model.shift_units": "pixels"}
 
 
 def grid_overrides(profile: dict[str, Any]) -> list[str]:
@@ -123,6 +129,7 @@ def shift_settings(flat: dict[str, Any]) -> dict[str, Any]:
     """``{"shift_optimizer": {...}}`` for agents with a learned shift, else ``{}``."""
     if SHIFT_SETTINGS["aug_optimizer"][0] not in flat:
         return {}
+    flat = SHIFT_SETTINGS_BEFORE_UNITS | dict(flat)
     return {
         "shift_optimizer": {
             name: kind(float(flat[key])) if kind is int else kind(flat[key])

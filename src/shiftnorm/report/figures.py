@@ -14,6 +14,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from shiftnorm.aug.shift_units import pixels_per_unit
 from shiftnorm.report.published import drqv2_curves
 from shiftnorm.report.runs import COMPLETE, PARTIAL, SHIFT_COLUMNS, Run
 from shiftnorm.report.stats import STD_DDOF
@@ -111,9 +112,10 @@ def curves_figure(
 def shift_drift_note(run: Run) -> str:
     """What the shift's optimizer allows it to move over the run, next to how far it moved.
 
-    Adam moves each of mu_x, mu_y, sigma_x, sigma_y by at most about lr pixels per update, so at F.1's
-    2e-6 the learned shift cannot leave a ~1 px band in a paper-length run; a plain gradient step
-    (sgd) has no such bound. Updates are counted from the seed frames on, one per update_every_steps.
+    Adam moves each of mu_x, mu_y, sigma_x, sigma_y by at most about lr units per update: lr pixels
+    in ``pixels``, lr * (size + 2 pad) / 2 pixels in ``normalized`` (46 lr px at 84 + 2*4); a plain
+    gradient step (sgd) has no such bound. Updates are counted from the seed frames on, one per
+    update_every_steps. Runs that recorded no unit were optimized in pixels.
     """
     if run.shift is None:
         return ""
@@ -125,14 +127,19 @@ def shift_drift_note(run: Run) -> str:
         return f"{observed} (optimizer settings not recorded)"
     frames_per_update = opt["update_every_steps"] * run.action_repeat
     updates = max(0, int(frames[-1]) - opt["num_seed_frames"]) // frames_per_update
+    units = opt.get("shift_units", "pixels")
+    px_per_unit = 1.0 if units == "pixels" else pixels_per_unit(units, opt["image_size"], opt["shift_pad"])
+    in_units = "" if units == "pixels" else f" in {units} units ({px_per_unit:g} px each)"
     if opt["aug_optimizer"] == "adam":
-        bound = opt["aug_lr"] * updates
+        bound = opt["aug_lr"] * px_per_unit * updates
         allowed = (
-            f"Adam at lr {opt['aug_lr']:g}: at most ≈{bound:.2g} px per component over {updates:,} updates"
+            f"Adam at lr {opt['aug_lr']:g}{in_units}: at most ≈{bound:.2g} px per component over "
+            f"{updates:,} updates"
         )
     else:
         allowed = (
-            f"SGD at lr {opt['aug_lr']:g}: lr × gradient per update, no a-priori bound ({updates:,} updates)"
+            f"SGD at lr {opt['aug_lr']:g}{in_units}: lr × gradient per update, no a-priori bound "
+            f"({updates:,} updates)"
         )
     return f"{allowed}; {observed}"
 
