@@ -10,7 +10,7 @@ model:
   _target_: shiftnorm.agents.shiftnorm.ShiftNorm
   aug_lr: 2.0e-6  # Table 3 / F.1 augmentation learning rate, for mu and sigma
   # choice: sgd = Algorithm 2 lines 24-25's plain step mu <- mu - lr * grad (F.1 names Adam only for the
-  # policy and Q-function networks); adam moves each of mu, sigma by at most ~aug_lr px per update.
+  # policy and Q-function networks); adam moves each of mu, sigma by at most ~aug_lr units per update.
   # The step is on rho (sigma = softplus(rho)): sigma's is sigmoid(rho)^2 ~ 0.85x line 25's at sigma_0
   aug_optimizer: sgd
   # choice: the unit mu and sigma live in (the paper does not say), so how far one step moves them:
