@@ -111,8 +111,13 @@ def _served_by_mlflow_ui(launch: Path, run_id: str, env: dict) -> dict[str, list
 
 @pytest.mark.system
 def test_the_gpu_recipe_trains_at_toy_size_and_the_ui_serves_its_shift(tmp_path):
-    """The recipe's command with only the accelerator and the sizes changed, then recipe 3's `mlflow ui`
-    on its store: the UI's own REST API (what its charts read) serves μ and σ in pixels."""
+    """The recipe's command with only the accelerator, the sizes and torch.compile changed, then recipe
+    3's `mlflow ui` on its store: the UI's own REST API (what its charts read) serves μ and σ in pixels.
+
+    perf.compile=false: the recipe's compile is CUDA graphs on a GPU (compile_mode reduce-overhead),
+    which a CPU cannot run; on a CPU it would be plain inductor, whose update is checked against fp32
+    eager in test_fast_modes.py, and it cost this test 50 of its 100 s alone (77 s against 27 s for
+    the run itself, 2026-12-21)."""
     env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"} | {"MUJOCO_GL": "egl"}
     train = [
         str(BIN / "shiftnorm-train"),
@@ -126,6 +131,7 @@ def test_the_gpu_recipe_trains_at_toy_size_and_the_ui_serves_its_shift(tmp_path)
         "task.num_train_frames=800",
         "eval_every_frames=800",
         "log_every_frames=50",
+        "perf.compile=false",
     ]
     seed_mlflow_store(tmp_path)
     done = subprocess.run(train, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=900)
@@ -133,7 +139,7 @@ def test_the_gpu_recipe_trains_at_toy_size_and_the_ui_serves_its_shift(tmp_path)
     client = mlflow.MlflowClient(f"sqlite:///{tmp_path}/mlflow.db")
     [run] = client.search_runs([e.experiment_id for e in client.search_experiments()])
     assert run.info.status == "FINISHED"
-    assert run.data.params["trainer.precision"] == "bf16-mixed" and run.data.params["perf.compile"] == "True"
+    assert run.data.params["trainer.precision"] == "bf16-mixed" and run.data.params["perf.channels_last"] == "True"
 
     served = _served_by_mlflow_ui(tmp_path, run.info.run_id, env)
     for key in SHIFT_METRICS:
