@@ -139,7 +139,8 @@ def test_the_gpu_recipe_trains_at_toy_size_and_the_ui_serves_its_shift(tmp_path)
     client = mlflow.MlflowClient(f"sqlite:///{tmp_path}/mlflow.db")
     [run] = client.search_runs([e.experiment_id for e in client.search_experiments()])
     assert run.info.status == "FINISHED"
-    assert run.data.params["trainer.precision"] == "bf16-mixed" and run.data.params["perf.channels_last"] == "True"
+    params = run.data.params
+    assert params["trainer.precision"] == "bf16-mixed" and params["perf.channels_last"] == "True"
 
     served = _served_by_mlflow_ui(tmp_path, run.info.run_id, env)
     for key in SHIFT_METRICS:
