@@ -60,6 +60,8 @@ stages:
     cmd: shiftnorm-report --params params.yaml --runs results --out report
     deps:  # what `shiftnorm-report` imports (tests/test_dvc_deps.py), and the runs it reads
       - src/shiftnorm/__init__.py
+      - src/shiftnorm/aug/__init__.py
+      - src/shiftnorm/aug/shift_units.py
       - src/shiftnorm/paper.py
       - src/shiftnorm/pipeline/__init__.py
       - src/shiftnorm/pipeline/grid.py
