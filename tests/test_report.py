@@ -475,34 +475,16 @@ def test_shift_figures_state_the_drift_the_optimizer_allows(tmp_path: Path) -> N
     runs = tmp_path / "runs"
     settings = {"aug_lr": 2e-6, "num_seed_frames": 4000, "update_every_steps": 2}  # no unit recorded
     evals = linear_evals(400_000, 100_000, 1)  # shift rows at frames 0 .. 400k, moving 0.01 px per row
-    write_run(
-        runs,
-        "shiftnorm",
-        "walker_walk",
-        1,
-        evals,
-        shift=True,
-        shift_optimizer={"aug_optimizer": "adam", **settings},
-    )
-    write_run(
-        runs,
-        "shiftnorm",
-        "walker_walk",
-        2,
-        evals,
-        shift=True,
-        shift_optimizer={"aug_optimizer": "sgd", **settings},
-    )
     normalized = {"shift_units": "normalized", "image_size": 84, "shift_pad": 4}
-    write_run(
-        runs,
-        "shiftnorm",
-        "walker_walk",
-        3,
-        evals,
-        shift=True,
-        shift_optimizer={"aug_optimizer": "adam", **settings, **normalized},
-    )
+    optimizers = {
+        1: {"aug_optimizer": "adam"},
+        2: {"aug_optimizer": "sgd"},
+        3: {"aug_optimizer": "adam", **normalized},
+    }
+    for seed, optimizer in optimizers.items():
+        write_run(
+            runs, "shiftnorm", "walker_walk", seed, evals, shift=True, shift_optimizer=settings | optimizer
+        )
     out = tmp_path / "report"
     main(["--params", str(params), "--runs", str(runs), "--out", str(out), "--reps", str(REPS)])
     page = (out / "README.md").read_text()
