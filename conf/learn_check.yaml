@@ -9,7 +9,8 @@ task: cartpole_swingup
 agents: [drqv2, shiftnorm]
 agent_overrides:
   shiftnorm: [task.num_train_frames=20000]
-seeds: [1, 2]
+# five seeds, of which min_passing_seeds must pass (the k of n, chosen from recorded_runs below)
+seeds: [1, 2, 3, 4, 5]
 baseline: random  # the uniform random policy, same task, seeds and evaluation
 # uniform random actions for exactly the seed frames (1000 steps = 2000 frames; Table 3: 2000 steps)
 # and smaller MLPs (Table 3: hidden_dim 1024), a deviation the random policy has no networks for
@@ -35,9 +36,21 @@ beat_constant_actions: saturated
 # runs judge as with 1: healthy 172.1-192.6 pass, the broken 1.4 and 37.0 and the stuck 75.0 fail
 # (tests/test_learning_check.py judges docs/learning-check/'s curves)
 score_last_evals: 2
-# an agent passes when at least this many of its seeds reach its threshold (null: every seed). Two
-# seeds give no spread to choose k from; the 5-seed calibration with blind and broken controls has not run
-min_passing_seeds: null
+# an agent passes when at least this many of its seeds reach its threshold (null: every seed). The
+# outcomes are bimodal (a seed, with its rounding, learns or sits at the saturated push), so k is
+# chosen from recorded_runs: the strictest k of the 5 seeds whose estimated rate of failing a
+# healthy build (shiftnorm.learn_check_rates: beta-binomial from the record) is at most
+# max_healthy_failure_rate. Both records allow only k = 1: ShiftNorm's 3 of 5 (4.5%; k = 2: 18%),
+# DrQ-v2's 3 of 4 (2.4%; k = 2: 10%). The old rule, every one of 2 seeds, fails a healthy build an
+# estimated 52% (DrQ-v2) and 64% (ShiftNorm) of the time.
+min_passing_seeds: 1
+max_healthy_failure_rate: 0.05
+# the healthy runs recorded at this budget and their verdicts at the thresholds above (score = mean of
+# the last 2 evaluations; docs/learning-check.md). Each seed with its rounding is one draw; P2 repeats
+# N's rounding bitwise and U, R read the shift otherwise, so they are not counted.
+recorded_runs:
+  drqv2: {passed: 3, runs: 4}  # pass: K seed 1, J seed 2 (bf16, AMX), V seed 1 (bf16 + compile, EPYC); fail: Y seed 1 (fp32, EPYC)
+  shiftnorm: {passed: 3, runs: 5}  # pass: N seeds 1, 2 (bf16, AMX), T seed 1 (bf16 + compile, EPYC); fail: P seed 1 (bf16, other reduction), Q seed 1 (fp32)
 # Negative controls (src/shiftnorm/learn_check_controls.py): the same command on this code with one
 # patch applied, judged against its agent's threshold; the check fails if a control reaches it (then
 # it cannot tell that broken build from a healthy one). A control whose run fails (NaN) is caught.

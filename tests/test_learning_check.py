@@ -21,12 +21,12 @@ from shiftnorm.agents.random_policy import RandomAgent
 from shiftnorm.config.compose import CONF_DIR
 from shiftnorm.learn_check import (
     RunResult,
-    best_constant_action_return,
     judge,
     load_check_config,
     main,
     train_command,
 )
+from shiftnorm.learn_check_baselines import best_constant_action_return
 from tests.conftest import CHEAP_PIXELS, seed_mlflow_store
 
 CHECK = load_check_config(CONF_DIR / "learn_check.yaml")
@@ -203,7 +203,8 @@ def test_the_shipped_rules_pass_the_recorded_healthy_runs_and_fail_the_broken_an
     ]:
         bad = _recorded(name, agent, 1)
         failures = judge(CHECK, [*randoms, bad], saturated)
-        assert len(failures) == 1 and failures[0].startswith(f"{agent} seed 1: "), (name, failures)
+        assert len(failures) == 2 and failures[0].startswith(f"{agent} seed 1: "), (name, failures)
+        assert failures[1] == f"{agent}: 0 of 1 seeds reached its threshold; at least 1 must"  # k of n
 
 
 @pytest.mark.parametrize(
@@ -212,8 +213,19 @@ def test_the_shipped_rules_pass_the_recorded_healthy_runs_and_fail_the_broken_an
         ("score_last_evals", 0, "score_last_evals=0 (allowed: an integer >= 1)"),
         (
             "min_passing_seeds",
-            3,
-            "min_passing_seeds=3 (allowed: null for every seed, or 1 to 2, the number of seeds)",
+            6,
+            "min_passing_seeds=6 (allowed: null for every seed, or 1 to 5, the number of seeds)",
+        ),
+        ("max_healthy_failure_rate", 5, "max_healthy_failure_rate=5 (allowed: a number between 0 and 1)"),
+        (
+            "recorded_runs",
+            {"drqv2": {"passed": 4, "runs": 3}},
+            "recorded_runs.drqv2={'passed': 4, 'runs': 3} (allowed: {passed: P, runs: R}, 0 <= P <= R)",
+        ),
+        (
+            "recorded_runs",
+            {"drqv3": {"passed": 1, "runs": 1}},
+            "recorded_runs names 'drqv3' (allowed: the agent configs, ddpg, drqv2, random,",
         ),
     ],
 )

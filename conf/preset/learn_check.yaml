@@ -4,8 +4,9 @@
 # 84), batch 64 (Table 3: 256), 2000 seed frames (Table 3: 4000; with num_expl_steps 1000 and
 # hidden_dim 256 (Table 3: 1024) for the learners, set in conf/learn_check.yaml), 60k frames, shadows
 # off (other pixels), the CPU's fast mode (perf.cpu_mode=auto: bf16 + channels-last + compile with
-# native bf16, else fp32 eager; shiftnorm.runtime.cpu_mode), 3 evaluation episodes every 10k frames on
-# their own thread (F.1: 10 every 20k).
+# native bf16, else fp32 eager; shiftnorm.runtime.cpu_mode), 10 evaluation episodes every 10k frames on
+# their own thread (F.1: 10 every 20k; 3 until 2026-12-21: one 3-episode mean ranged 17-122 for the
+# random policy; the evaluation thread does not change training, tests/test_concurrent_eval.py).
 task:
   num_train_frames: 60000
 agent:
@@ -21,7 +22,7 @@ perf:
   cpu_mode: auto  # was bf16-mixed + channels-last until 2026-12-21 (calibrated so on AMX, eager)
   concurrent_eval: true
 eval_every_frames: 10000
-num_eval_episodes: 3
+num_eval_episodes: 10
 log_every_frames: 1000
 checkpoint:
   every_frames: 0

@@ -28,12 +28,13 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 from omegaconf import OmegaConf
 
 from shiftnorm.config.compose import CONF_DIR, compose_config
+from shiftnorm.learn_check_baselines import best_constant_action_return
 from shiftnorm.learn_check_controls import build_control_tree, check_controls, control_env, control_run_name
 from shiftnorm.learn_check_judge import RunResult, judge, paired_differences, summary_lines
+from shiftnorm.learn_check_rates import seed_rule_lines
 from shiftnorm.runtime.tracking import git_commit, newest_run
 
 EVAL_METRIC = "eval/episode_reward"
@@ -60,6 +61,7 @@ def load_check_config(path: Path) -> dict[str, Any]:
             f"{path}: min_passing_seeds={k!r} (allowed: null for every seed, or 1 to {len(cfg['seeds'])}, "
             "the number of seeds)"
         )
+    _check_recorded_runs(cfg, path)
     missing = [a for a in cfg["agents"] if a not in cfg["thresholds"]]
     if missing:
         raise ValueError(f"{path}: thresholds has no value for {', '.join(missing)}")
@@ -70,6 +72,24 @@ def load_check_config(path: Path) -> dict[str, Any]:
         allowed = ", ".join(cfg["thresholds"])
         raise ValueError(f"{path}: agent_overrides names {', '.join(unknown)} (allowed: {allowed})")
     return cfg
+
+
+def _check_recorded_runs(cfg: dict[str, Any], path: Path) -> None:
+    """``recorded_runs``: per agent, how many of the healthy runs recorded at this budget passed."""
+    rate = cfg.setdefault("max_healthy_failure_rate", 0.05)
+    if not (isinstance(rate, (int, float)) and 0 < rate < 1):
+        raise ValueError(f"{path}: max_healthy_failure_rate={rate!r} (allowed: a number between 0 and 1)")
+    agents = sorted(p.stem for p in (CONF_DIR / "agent").glob("*.yaml"))
+    for agent, record in cfg.setdefault("recorded_runs", {}).items():
+        if agent not in agents:
+            raise ValueError(
+                f"{path}: recorded_runs names {agent!r} (allowed: the agent configs, {', '.join(agents)})"
+            )
+        passed, runs = (record or {}).get("passed"), (record or {}).get("runs")
+        if not (isinstance(passed, int) and isinstance(runs, int) and 0 <= passed <= runs):
+            raise ValueError(
+                f"{path}: recorded_runs.{agent}={record!r} (allowed: {{passed: P, runs: R}}, 0 <= P <= R)"
+            )
 
 
 def train_command(
@@ -142,34 +162,6 @@ def read_newest_run(work: Path, run_name: str) -> tuple[str, str, list[tuple[int
     history = mlflow.MlflowClient(uri).get_metric_history(run.info.run_id, EVAL_METRIC)
     curve = sorted((int(m.step), float(m.value)) for m in history)
     return run.info.run_id, run.info.status, curve
-
-
-def best_constant_action_return(task: str, seed: int, episodes: int, levels: int = 41) -> float:
-    """The best mean return of a state-blind policy: one constant action a*1 for a on a grid of [-1, 1].
-
-    A policy can score this without looking at the pixels (on cartpole_swingup a constant push
-    swings the pole part-way: ~175 at a = +-0.4), so a threshold below it proves nothing. Physics
-    only: with a constant action the pixels do not matter. The eval env's seed, as in training.
-    """
-    from dm_control import suite
-
-    from shiftnorm.envs.dmc import split_task_name, to_actuator_range
-    from shiftnorm.train import EVAL_SEED_OFFSET
-
-    domain, task_name = split_task_name(task)
-    env = suite.load(domain, task_name, task_kwargs={"random": seed + EVAL_SEED_OFFSET})
-    spec = env.action_spec()
-    best = float("-inf")
-    for level in np.linspace(-1.0, 1.0, levels):
-        action = to_actuator_range(np.full(spec.shape, level), spec.minimum, spec.maximum)
-        total = 0.0
-        for _ in range(episodes):
-            ts = env.reset()
-            while not ts.last():
-                ts = env.step(action)
-                total += ts.reward
-        best = max(best, total / episodes)
-    return best
 
 
 def write_curve(result: RunResult, folder: Path) -> Path:
@@ -312,6 +304,8 @@ def conclude(
         for pair, diffs in paired.items()
         if diffs
     ]
+    rules = seed_rule_lines(check)
+    lines += rules
     lines += [
         f"seed {seed}: constant action +-1 (the saturated push) {saturated[seed]:.1f}, "
         f"best constant action {constant_best[seed]:.1f}"
@@ -325,6 +319,7 @@ def conclude(
         "best_constant_action_return": constant_best,
         "score_last_evals": int(check.get("score_last_evals", 1)),
         "min_passing_seeds": check.get("min_passing_seeds"),
+        "seed_rule": rules,
         "paired_differences": paired,
         "runs": [{**asdict(r), "score": r.score(int(check.get("score_last_evals", 1)))} for r in results],
     }

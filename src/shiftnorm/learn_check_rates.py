@@ -1,0 +1,57 @@
+"""How often the learning check's "at least k of n seeds pass" fails a healthy build.
+
+A healthy build's seed (with its rounding: precision, threads, kernels) passes its threshold or not,
+and the measured outcomes are bimodal (docs/learning-check.md): each seed is a draw with an unknown
+pass rate p. From ``passed`` of ``runs`` recorded healthy runs, p has the posterior Beta(passed + 1,
+failed + 1) under a uniform prior, so the number of the n seeds that pass is beta-binomial; the
+check's failure rate for a healthy build is P(fewer than k pass). Using the posterior, not the point
+estimate, keeps three passes of three from reading as "never fails".
+"""
+
+from __future__ import annotations
+
+from math import comb, exp, lgamma
+
+
+def _log_beta(a: float, b: float) -> float:
+    return lgamma(a) + lgamma(b) - lgamma(a + b)
+
+
+def passing_seeds_distribution(n: int, passed: int, runs: int) -> list[float]:
+    """P(i of n new seeds pass), i = 0..n, given ``passed`` passes in ``runs`` recorded healthy runs."""
+    if not 0 <= passed <= runs:
+        raise ValueError(f"passed={passed} of runs={runs}: need 0 <= passed <= runs")
+    a, b = passed + 1, runs - passed + 1
+    return [comb(n, i) * exp(_log_beta(i + a, n - i + b) - _log_beta(a, b)) for i in range(n + 1)]
+
+
+def healthy_failure_rate(n: int, k: int, passed: int, runs: int) -> float:
+    """P(fewer than k of n seeds pass) for a healthy build, from ``passed`` of ``runs`` recorded runs."""
+    return sum(passing_seeds_distribution(n, passed, runs)[:k])
+
+
+def largest_k_within(n: int, passed: int, runs: int, max_failure_rate: float) -> int | None:
+    """The strictest k (most seeds required) whose healthy failure rate is at most ``max_failure_rate``;
+    None when even k = 1 fails a healthy build more often than that."""
+    fitting = [k for k in range(1, n + 1) if healthy_failure_rate(n, k, passed, runs) <= max_failure_rate]
+    return max(fitting) if fitting else None
+
+
+def seed_rule_lines(check: dict) -> list[str]:
+    """One line per agent with recorded runs: the check's k of n and how often it fails a healthy build."""
+    n = len(check["seeds"])
+    k = n if check.get("min_passing_seeds") is None else int(check["min_passing_seeds"])
+    limit = float(check.get("max_healthy_failure_rate", 0.05))
+    lines = []
+    records = check.get("recorded_runs", {})
+    for agent in (a for a in check.get("agents", records) if a in records):
+        passed, runs = records[agent]["passed"], records[agent]["runs"]
+        rate = healthy_failure_rate(n, k, passed, runs)
+        best = largest_k_within(n, passed, runs, limit)
+        within = f"within {limit:.0%}"
+        strictest = f"the strictest k {within}: {best}" if best else f"no k of {n} is {within}"
+        lines.append(
+            f"{agent}: at least {k} of {n} seeds must pass; a healthy build fails that an estimated "
+            f"{rate:.1%} of the time ({passed} of {runs} recorded healthy runs passed; {strictest})"
+        )
+    return lines
