@@ -1,6 +1,6 @@
 """The learning check: its random baseline, its verdict, a tiny run of the command, and the check itself.
 
-The check itself (``-m learning``, ~1.5 h) is deselected by ``make test``; ``make learn-check`` runs it.
+The check itself (``-m learning``, ~7 h on 2 CPU cores at 5 seeds) is deselected by ``make test``; ``make learn-check`` runs it.
 """
 
 from __future__ import annotations
@@ -356,11 +356,12 @@ def test_the_command_rejects_an_agent_without_threshold(tmp_path: Path, capsys) 
 
 @pytest.mark.learning
 def test_both_agents_learn_cartpole_swingup(tmp_path: Path) -> None:
-    """The learning check itself (`make learn-check` runs the same command): ~1.5 h on 2 CPU cores
-    (per seed: the random policy ~5 min, DrQ-v2 ~25 min, ShiftNorm ~16 min)."""
+    """The learning check itself (`make learn-check` runs the same command): ~7 h on 2 CPU cores
+    (5 seeds, each: the random policy 5-8 min, DrQ-v2 26-45 min, ShiftNorm 19-26 min; 4 controls
+    on one seed, 26-34 min each; docs/learning-check.md)."""
     proc = subprocess.run(
         [sys.executable, "-m", "shiftnorm.learn_check", "--work", str(tmp_path)],
         check=False,
-        timeout=3 * 3600,
+        timeout=10 * 3600,
     )
     assert proc.returncode == 0, (tmp_path / "learn-check.json").read_text()
