@@ -1,6 +1,7 @@
 """The learning check: its random baseline, its verdict, a tiny run of the command, and the check itself.
 
-The check itself (``-m learning``, ~7 h on 2 CPU cores at 5 seeds) is deselected by ``make test``; ``make learn-check`` runs it.
+The check itself (``-m learning``, ~7 h on 2 CPU cores at 5 seeds) is deselected by ``make test``;
+``make learn-check`` runs it.
 """
 
 from __future__ import annotations
