@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from shiftnorm.learn_check_baselines import best_constant_action_return, eval_env
+from shiftnorm.learn_check_baselines import best_constant_action_return, eval_env, saturated_push_return
 
 
 def random_policy_return(task: str, seed: int, episodes: int, action_repeat: int) -> tuple[float, float]:
@@ -50,7 +50,7 @@ def main() -> None:
     for task in args.tasks:
         start = time.monotonic()
         mean, sd = random_policy_return(task, args.seed, args.episodes, args.action_repeat)
-        saturated = best_constant_action_return(task, args.seed, args.episodes, levels=2)
+        saturated = saturated_push_return(task, args.seed, args.episodes)
         diagonal = best_constant_action_return(task, args.seed, args.episodes, levels=21, sweeps=0)
         searched = best_constant_action_return(task, args.seed, args.episodes, levels=21)
         print(

@@ -27,7 +27,7 @@ from shiftnorm.learn_check import (
     main,
     train_command,
 )
-from shiftnorm.learn_check_baselines import best_constant_action_return
+from shiftnorm.learn_check_baselines import best_constant_action_return, saturated_push_return
 from tests.conftest import CHEAP_PIXELS, seed_mlflow_store
 
 CHECK = load_check_config(CONF_DIR / "learn_check.yaml")
@@ -106,7 +106,7 @@ def test_judge_passes_healthy_runs_and_names_each_failure() -> None:
 def test_best_constant_action_return_on_cartpole_swingup() -> None:
     # measured: a = +-1 slams the cart into a wall (~72-76), and the
     # best level on a 41-point grid, a = +-0.4, swings the pole part-way (~175)
-    ends = best_constant_action_return("cartpole_swingup", 1, episodes=1, levels=2)
+    ends = saturated_push_return("cartpole_swingup", 1, episodes=1)
     assert 70.0 < ends < 80.0
     assert 165.0 < best_constant_action_return("cartpole_swingup", 1, episodes=1) < 185.0
 

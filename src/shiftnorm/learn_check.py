@@ -31,7 +31,7 @@ from typing import Any
 from omegaconf import OmegaConf
 
 from shiftnorm.config.compose import CONF_DIR, compose_config
-from shiftnorm.learn_check_baselines import best_constant_action_return
+from shiftnorm.learn_check_baselines import best_constant_action_return, saturated_push_return
 from shiftnorm.learn_check_controls import build_control_tree, check_controls, control_env, control_run_name
 from shiftnorm.learn_check_judge import RunResult, judge, paired_differences, summary_lines
 from shiftnorm.learn_check_rates import seed_rule_lines
@@ -294,7 +294,7 @@ def conclude(
     <work>/learn-check.json and exit 1 on a failure."""
     episodes = int(compose_config([f"preset={check['preset']}", *overrides]).num_eval_episodes)
     constant_best = {seed: best_constant_action_return(check["task"], seed, episodes) for seed in seeds}
-    saturated = {seed: best_constant_action_return(check["task"], seed, episodes, levels=2) for seed in seeds}
+    saturated = {seed: saturated_push_return(check["task"], seed, episodes) for seed in seeds}
     must_beat = saturated if check["beat_constant_actions"] == "saturated" else constant_best
     failures = judge(check, results, must_beat)
     paired = paired_differences(check, results)

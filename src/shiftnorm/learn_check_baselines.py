@@ -22,11 +22,16 @@ def eval_env(task: str, seed: int):
     return suite.load(domain, task_name, task_kwargs={"random": seed + EVAL_SEED_OFFSET})
 
 
-def constant_action_return(task: str, seed: int, episodes: int, action: np.ndarray) -> float:
-    """The mean return of holding ``action`` (in [-1, 1] per component) on the eval env's first episodes."""
-    from shiftnorm.envs.dmc import to_actuator_range
+def _held_return(env, seed: int, episodes: int, action: np.ndarray) -> float:
+    """Hold ``action`` (in [-1, 1] per component) for the eval env's first ``episodes`` episodes.
 
-    env = eval_env(task, seed)
+    The task's generator is reseeded first, so every call replays the episodes a freshly loaded
+    ``eval_env(task, seed)`` would start with, and one loaded env serves a whole search.
+    """
+    from shiftnorm.envs.dmc import to_actuator_range
+    from shiftnorm.train import EVAL_SEED_OFFSET
+
+    env.task.random.seed(seed + EVAL_SEED_OFFSET)
     spec = env.action_spec()
     held = to_actuator_range(np.broadcast_to(action, spec.shape), spec.minimum, spec.maximum)
     total = 0.0
@@ -38,22 +43,34 @@ def constant_action_return(task: str, seed: int, episodes: int, action: np.ndarr
     return total / episodes
 
 
+def constant_action_return(task: str, seed: int, episodes: int, action: np.ndarray) -> float:
+    """The mean return of holding ``action`` (in [-1, 1] per component) on the eval env's first episodes."""
+    return _held_return(eval_env(task, seed), seed, episodes, action)
+
+
+def saturated_push_return(task: str, seed: int, episodes: int) -> float:
+    """The better of every component held at -1 or at +1 (on cartpole_swingup the cart pushed into a
+    wall, ~75: where runs sit early on, docs/learning-check.md)."""
+    return best_constant_action_return(task, seed, episodes, levels=2, sweeps=0)
+
+
 def best_constant_action_return(
     task: str, seed: int, episodes: int, levels: int = 41, sweeps: int = 2, sweep_levels: int = 9
 ) -> float:
     """The best mean return of a constant action found on a grid of [-1, 1].
 
     First every action a*1 for ``levels`` values of a (on cartpole_swingup a constant push swings the
-    pole part-way: ~175 at a = +-0.4; ``levels=2`` is the saturated push +-1 alone). With several
-    action components, then ``sweeps`` rounds of coordinate ascent: each component in turn tries
-    ``sweep_levels`` values with the others held, keeping any gain (on walker_stand the best a*1 is
-    not the best constant action). A search, not a proof: a better constant may exist.
+    pole part-way: ~175 at a = +-0.4). With several action components, then ``sweeps`` rounds of
+    coordinate ascent: each component in turn tries ``sweep_levels`` values with the others held,
+    keeping any gain (on walker_stand the best a*1 is not the best constant action). A search, not
+    a proof: a better constant may exist.
     """
-    dims = int(np.prod(eval_env(task, seed).action_spec().shape))
+    env = eval_env(task, seed)
+    dims = int(np.prod(env.action_spec().shape))
     grid = np.linspace(-1.0, 1.0, levels)
-    scores = [constant_action_return(task, seed, episodes, np.full(dims, a)) for a in grid]
+    scores = [_held_return(env, seed, episodes, np.full(dims, a)) for a in grid]
     best_score = max(scores)
-    if dims == 1 or levels == 2:
+    if dims == 1:
         return best_score
     best = np.full(dims, grid[int(np.argmax(scores))])
     for _ in range(sweeps):
@@ -63,7 +80,7 @@ def best_constant_action_return(
                     continue
                 candidate = best.copy()
                 candidate[i] = value
-                score = constant_action_return(task, seed, episodes, candidate)
+                score = _held_return(env, seed, episodes, candidate)
                 if score > best_score:
                     best, best_score = candidate, score
     return best_score

@@ -41,9 +41,9 @@ def seed_rule_lines(check: dict) -> list[str]:
     """One line per agent with recorded runs: the check's k of n and how often it fails a healthy build."""
     n = len(check["seeds"])
     k = n if check.get("min_passing_seeds") is None else int(check["min_passing_seeds"])
-    limit = float(check.get("max_healthy_failure_rate", 0.05))
+    limit = float(check["max_healthy_failure_rate"])  # its default is set where the config is loaded
     lines = []
-    records = check.get("recorded_runs", {})
+    records = check["recorded_runs"]
     for agent in (a for a in check.get("agents", records) if a in records):
         passed, runs = records[agent]["passed"], records[agent]["runs"]
         rate = healthy_failure_rate(n, k, passed, runs)
