@@ -8,10 +8,14 @@ import subprocess
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from lightning.pytorch.loggers import MLFlowLogger
 from omegaconf import DictConfig, OmegaConf
+
+if TYPE_CHECKING:  # Lightning is imported where a logger is made: it costs a process ~5 s of
+    # start-up, which the commands that only read or prepare a store (export, report, the
+    # learning check's judge, a sweep's preflight) do not need
+    from lightning.pytorch.loggers import MLFlowLogger
 
 
 def resolve_tracking_uri(configured: str | None, launch_dir: Path) -> str:
@@ -130,6 +134,8 @@ def newest_run(uri: str, run_name: str, experiment: str | None = None) -> Any:
 
 def make_logger(cfg: DictConfig, launch_dir: Path, run_id: str | None = None) -> MLFlowLogger:
     """A logger on a new run, or on the existing ``run_id`` when resuming."""
+    from lightning.pytorch.loggers import MLFlowLogger
+
     uri = resolve_tracking_uri(cfg.mlflow.tracking_uri, launch_dir)
     artifact_location = cfg.mlflow.artifact_location
     if artifact_location is None and uri.startswith("sqlite:"):
