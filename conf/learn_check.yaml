@@ -40,17 +40,25 @@ score_last_evals: 2
 # outcomes are bimodal (a seed, with its rounding, learns or sits at the saturated push), so k is
 # chosen from recorded_runs: the strictest k of the 5 seeds whose estimated rate of failing a
 # healthy build (shiftnorm.learn_check_rates: beta-binomial from the record) is at most
-# max_healthy_failure_rate. Both records allow only k = 1: ShiftNorm's 3 of 5 (4.5%; k = 2: 18%),
-# DrQ-v2's 3 of 4 (2.4%; k = 2: 10%). The old rule, every one of 2 seeds, fails a healthy build an
-# estimated 52% (DrQ-v2) and 64% (ShiftNorm) of the time.
+# max_healthy_failure_rate. The command states the rate for the precision its runs used. In
+# bf16-mixed one k for both allows k = 1 only (DrQ-v2 3 of 3: 0.8%, k = 2: 4.0%; ShiftNorm 3 of
+# 4: 2.4%, k = 2: 10.3%); in 32-true no k is within 5% (0 of 1 each: 28.6% at k = 1), so in fp32
+# the check is not yet calibrated (docs/learning-check.md). The old rule, every one of 2 seeds,
+# failed a healthy build an estimated 52% (DrQ-v2) and 64% (ShiftNorm), precisions pooled.
 min_passing_seeds: 1
 max_healthy_failure_rate: 0.05
 # the healthy runs recorded at this budget and their verdicts at the thresholds above (score = mean of
-# the last 2 evaluations; docs/learning-check.md). Each seed with its rounding is one draw; P2 repeats
-# N's rounding bitwise and U, R read the shift otherwise, so they are not counted.
+# the last 2 evaluations; docs/learning-check.md), per trainer.precision as the run logged it: a
+# seed's outcome depends on its rounding, and fp32 and bf16 differ on the same CPU. Each seed with
+# its rounding is one draw; P2 repeats N's rounding bitwise and U, R read the shift otherwise, so
+# they are not counted.
 recorded_runs:
-  drqv2: {passed: 3, runs: 4}  # pass: K seed 1, J seed 2 (bf16, AMX), V seed 1 (bf16 + compile, EPYC); fail: Y seed 1 (fp32, EPYC)
-  shiftnorm: {passed: 3, runs: 5}  # pass: N seeds 1, 2 (bf16, AMX), T seed 1 (bf16 + compile, EPYC); fail: P seed 1 (bf16, other reduction), Q seed 1 (fp32)
+  drqv2:
+    bf16-mixed: {passed: 3, runs: 3}  # K seed 1, J seed 2 (AMX, eager), V seed 1 (EPYC, compile)
+    32-true: {passed: 0, runs: 1}  # fail: Y seed 1 (EPYC)
+  shiftnorm:
+    bf16-mixed: {passed: 3, runs: 4}  # pass: N seeds 1, 2 (AMX), T seed 1 (EPYC, compile); fail: P seed 1 (another reduction)
+    32-true: {passed: 0, runs: 1}  # fail: Q seed 1
 # Negative controls (src/shiftnorm/learn_check_controls.py): the same command on this code with one
 # patch applied, judged against its agent's threshold; the check fails if a control reaches it (then
 # it cannot tell that broken build from a healthy one). A control whose run fails (NaN) is caught.

@@ -220,8 +220,14 @@ def test_the_shipped_rules_pass_the_recorded_healthy_runs_and_fail_the_broken_an
         ("max_healthy_failure_rate", 5, "max_healthy_failure_rate=5 (allowed: a number between 0 and 1)"),
         (
             "recorded_runs",
-            {"drqv2": {"passed": 4, "runs": 3}},
-            "recorded_runs.drqv2={'passed': 4, 'runs': 3} (allowed: {passed: P, runs: R}, 0 <= P <= R)",
+            {"drqv2": {"32-true": {"passed": 4, "runs": 3}}},
+            "recorded_runs.drqv2.32-true={'passed': 4, 'runs': 3} "
+            "(allowed: {passed: P, runs: R}, 0 <= P <= R)",
+        ),
+        (  # a record without its precision (the form before 2026-12-21)
+            "recorded_runs",
+            {"drqv2": {"passed": 3, "runs": 4}},
+            "recorded_runs.drqv2.passed: not a trainer.precision (allowed: 32-true, bf16-mixed, 16-mixed)",
         ),
         (
             "recorded_runs",
@@ -243,8 +249,16 @@ def test_a_check_config_without_a_threshold_for_one_of_its_agents_is_refused(tmp
         load_check_config(tmp_path / "check.yaml")
 
 
-def _log_run(client, experiment_id: str, name: str, curve: list[tuple[int, float]], status: str) -> None:
+def _log_run(
+    client,
+    experiment_id: str,
+    name: str,
+    curve: list[tuple[int, float]],
+    status: str,
+    precision: str = "32-true",
+) -> None:
     run = client.create_run(experiment_id, run_name=name)
+    client.log_param(run.info.run_id, "trainer.precision", precision)  # as shiftnorm-train logs it
     for frame, value in curve:
         client.log_metric(run.info.run_id, "eval/episode_reward", value, step=frame)
     client.set_terminated(run.info.run_id, status)
@@ -267,7 +281,7 @@ def test_no_train_judges_the_newest_runs_in_the_store_and_passes_them(tmp_path: 
     # an older, failed run of the same cell is shadowed by the newest
     _log_run(client, experiment, "drqv2-cartpole_swingup-s1", [(0, 25.0)], "FAILED")
     curve = [(0, 25.0), (10000, 190.0), (20000, 200.0)]  # scores 195: the mean of its last 2
-    _log_run(client, experiment, "drqv2-cartpole_swingup-s1", curve, "FINISHED")
+    _log_run(client, experiment, "drqv2-cartpole_swingup-s1", curve, "FINISHED", precision="bf16-mixed")
     # the blind control, below drqv2's threshold: a broken build the check tells apart
     _log_run(client, experiment, "control-blind-cartpole_swingup-s1", [(0, 25.0), (20000, 70.0)], "FINISHED")
     main(["--config", str(tmp_path / "check.yaml"), "--work", str(work), "--no-train", "num_eval_episodes=1"])
@@ -275,6 +289,9 @@ def test_no_train_judges_the_newest_runs_in_the_store_and_passes_them(tmp_path: 
     assert "learning check passed (3 runs" in out
     report = json.loads((work / "learn-check.json").read_text())
     assert report["passed"] and report["failures"] == []
+    # the rule's rate is the record of the precision the judged learner ran in (the FAILED run's
+    # 32-true is shadowed, and the control's precision is not the learner's)
+    assert [line.split(":")[0] for line in report["seed_rule"]] == ["drqv2 in bf16-mixed"]
     assert 70.0 < report["saturated_push_return"]["1"] < 80.0  # cartpole_swingup's +-1 push, as measured
     assert [(r["agent"], r["status"], r["curve"][-1][1], r["score"]) for r in report["runs"]] == [
         ("random", "FINISHED", 22.0, 21.0),

@@ -83,7 +83,7 @@ def test_the_search_over_several_components_beats_the_best_action_on_the_diagona
     assert best_constant_action_return("reacher_easy", 1, 1, levels=3, sweeps=0) == pytest.approx(diagonal)
 
 
-def test_the_check_states_its_seed_rule_and_keeps_it_within_its_own_bound() -> None:
+def test_the_check_states_its_seed_rule_per_precision_and_keeps_bf16_within_its_bound() -> None:
     from shiftnorm.config.compose import CONF_DIR
     from shiftnorm.learn_check import load_check_config
     from shiftnorm.learn_check_rates import seed_rule_lines
@@ -92,18 +92,31 @@ def test_the_check_states_its_seed_rule_and_keeps_it_within_its_own_bound() -> N
         "seeds": [1, 2, 3, 4, 5],
         "min_passing_seeds": 2,
         "max_healthy_failure_rate": 0.05,
-        "recorded_runs": {"drqv2": {"passed": 3, "runs": 3}, "shiftnorm": {"passed": 3, "runs": 5}},
+        "recorded_runs": {
+            "drqv2": {"bf16-mixed": {"passed": 3, "runs": 3}},
+            "shiftnorm": {"bf16-mixed": {"passed": 3, "runs": 5}, "32-true": {"passed": 0, "runs": 1}},
+        },
     }
-    assert seed_rule_lines(check) == [
-        "drqv2: at least 2 of 5 seeds must pass; a healthy build fails that an estimated 4.0% of the time "
-        "(3 of 3 recorded healthy runs passed; the strictest k within 5%: 2)",
-        "shiftnorm: at least 2 of 5 seeds must pass; a healthy build fails that an estimated 17.5% of the "
-        "time (3 of 5 recorded healthy runs passed; the strictest k within 5%: 1)",
+    assert seed_rule_lines(check, {"drqv2": {"bf16-mixed", "32-true"}, "shiftnorm": {"bf16-mixed"}}) == [
+        "drqv2 in 32-true: at least 2 of 5 seeds must pass; no healthy run is recorded in 32-true: how "
+        "often that fails a healthy build is unknown",
+        "drqv2 in bf16-mixed: at least 2 of 5 seeds must pass; a healthy build fails that an estimated 4.0% "
+        "of the time (3 of 3 recorded healthy runs in bf16-mixed passed; the strictest k within 5%: 2)",
+        "shiftnorm in bf16-mixed: at least 2 of 5 seeds must pass; a healthy build fails that an estimated "
+        "17.5% of the time (3 of 5 recorded healthy runs in bf16-mixed passed; the strictest k within 5%: "
+        "1); NOT within 5%: in bf16-mixed a fail says little about the build",
     ]
-    # the shipped config: a new recorded failure that pushes its rule past its bound fails here
+    # no runs judged yet (or none that logged a precision): every recorded precision is stated
+    assert [line.split(":")[0] for line in seed_rule_lines(check)] == [
+        "drqv2 in bf16-mixed",
+        "shiftnorm in 32-true",
+        "shiftnorm in bf16-mixed",
+    ]
+    # the shipped config: in bf16-mixed, where it is calibrated, a new recorded failure that pushes its
+    # rule past its bound fails here; fp32 (32-true) is not yet calibrated (docs/learning-check.md)
     real = load_check_config(CONF_DIR / "learn_check.yaml")
     n, k = len(real["seeds"]), real["min_passing_seeds"] or len(real["seeds"])
     for agent in real["agents"]:
-        record = real["recorded_runs"][agent]
+        record = real["recorded_runs"][agent]["bf16-mixed"]
         rate = healthy_failure_rate(n, k, record["passed"], record["runs"])
         assert rate <= real["max_healthy_failure_rate"], (agent, rate)

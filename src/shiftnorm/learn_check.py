@@ -39,6 +39,7 @@ from shiftnorm.runtime.tracking import git_commit, newest_run
 
 EVAL_METRIC = "eval/episode_reward"
 EXPERIMENT = "learn-check"  # the MLflow experiment of the check's runs, in <work>/mlflow.db
+RECORD_PRECISIONS = ("32-true", "bf16-mixed", "16-mixed")  # trainer.precision as a run logs it
 
 
 def load_check_config(path: Path) -> dict[str, Any]:
@@ -75,21 +76,31 @@ def load_check_config(path: Path) -> dict[str, Any]:
 
 
 def _check_recorded_runs(cfg: dict[str, Any], path: Path) -> None:
-    """``recorded_runs``: per agent, how many of the healthy runs recorded at this budget passed."""
+    """``recorded_runs``: per agent and trainer.precision, how many of the healthy runs recorded at
+    this budget passed."""
     rate = cfg.setdefault("max_healthy_failure_rate", 0.05)
     if not (isinstance(rate, (int, float)) and 0 < rate < 1):
         raise ValueError(f"{path}: max_healthy_failure_rate={rate!r} (allowed: a number between 0 and 1)")
     agents = sorted(p.stem for p in (CONF_DIR / "agent").glob("*.yaml"))
-    for agent, record in cfg.setdefault("recorded_runs", {}).items():
+    for agent, by_precision in cfg.setdefault("recorded_runs", {}).items():
         if agent not in agents:
             raise ValueError(
                 f"{path}: recorded_runs names {agent!r} (allowed: the agent configs, {', '.join(agents)})"
             )
-        passed, runs = (record or {}).get("passed"), (record or {}).get("runs")
-        if not (isinstance(passed, int) and isinstance(runs, int) and 0 <= passed <= runs):
+        if not isinstance(by_precision, dict) or not by_precision:
             raise ValueError(
-                f"{path}: recorded_runs.{agent}={record!r} (allowed: {{passed: P, runs: R}}, 0 <= P <= R)"
+                f"{path}: recorded_runs.{agent}={by_precision!r} (allowed: a trainer.precision for each "
+                f"record, {', '.join(RECORD_PRECISIONS)}: {{passed: P, runs: R}})"
             )
+        for precision, record in by_precision.items():
+            where = f"recorded_runs.{agent}.{precision}"
+            if precision not in RECORD_PRECISIONS:
+                raise ValueError(
+                    f"{path}: {where}: not a trainer.precision (allowed: {', '.join(RECORD_PRECISIONS)})"
+                )
+            passed, runs = (record or {}).get("passed"), (record or {}).get("runs")
+            if not (isinstance(passed, int) and isinstance(runs, int) and 0 <= passed <= runs):
+                raise ValueError(f"{path}: {where}={record!r} (allowed: {{passed: P, runs: R}}, 0 <= P <= R)")
 
 
 def train_command(
@@ -142,26 +153,28 @@ def run_one(
     with log_path.open("w") as log_file:
         proc = subprocess.run(cmd, cwd=work, env=env, stdout=log_file, stderr=subprocess.STDOUT, check=False)
     wall = time.monotonic() - start
-    run_id, status, curve = read_newest_run(work, run_name(check, name, seed))
+    run_id, status, curve, precision = read_newest_run(work, run_name(check, name, seed))
     print(
         f"[learn-check] {name} seed {seed}: {status}, exit {proc.returncode}, {wall / 60:.1f} min, "
         f"final eval return {curve[-1][1] if curve else float('nan'):.1f} (log: {log_path})",
         flush=True,
     )
-    return RunResult(name, seed, run_id, status, proc.returncode, wall, curve, agent if control else None)
+    control_of = agent if control else None
+    return RunResult(name, seed, run_id, status, proc.returncode, wall, curve, control_of, precision)
 
 
-def read_newest_run(work: Path, run_name: str) -> tuple[str, str, list[tuple[int, float]]]:
-    """(run id, status, evaluation curve) of the newest MLflow run of this name in the check's store."""
+def read_newest_run(work: Path, run_name: str) -> tuple[str, str, list[tuple[int, float]], str]:
+    """(run id, status, evaluation curve, trainer.precision) of the newest MLflow run of this name in
+    the check's store; the precision is the one that ran (perf.cpu_mode=auto logs the mode it took)."""
     import mlflow
 
     uri = f"sqlite:///{work.resolve()}/mlflow.db"
     run = newest_run(uri, run_name, EXPERIMENT)
     if run is None:
-        return "", "NOT_STARTED", []
+        return "", "NOT_STARTED", [], ""
     history = mlflow.MlflowClient(uri).get_metric_history(run.info.run_id, EVAL_METRIC)
     curve = sorted((int(m.step), float(m.value)) for m in history)
-    return run.info.run_id, run.info.status, curve
+    return run.info.run_id, run.info.status, curve, run.data.params.get("trainer.precision", "")
 
 
 def write_curve(result: RunResult, folder: Path) -> Path:
@@ -242,9 +255,11 @@ def reuses_baseline(check: dict[str, Any], args: argparse.Namespace) -> bool:
 
 def read_result(check: dict[str, Any], work: Path, name: str, seed: int) -> RunResult:
     """The newest run of ``name`` on ``seed`` in the check's store, as a result (not trained now)."""
-    run_id, status, curve = read_newest_run(work, run_name(check, name, seed))
+    run_id, status, curve, precision = read_newest_run(work, run_name(check, name, seed))
     control = check["controls"].get(name)
-    return RunResult(name, seed, run_id, status, 0, 0.0, curve, control["agent"] if control else None)
+    return RunResult(
+        name, seed, run_id, status, 0, 0.0, curve, control["agent"] if control else None, precision
+    )
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -304,7 +319,11 @@ def conclude(
         for pair, diffs in paired.items()
         if diffs
     ]
-    rules = seed_rule_lines(check)
+    judged: dict[str, set[str]] = {}  # each learner's precisions among the runs judged now
+    for r in results:
+        if r.control_of is None and r.precision:
+            judged.setdefault(r.agent, set()).add(r.precision)
+    rules = seed_rule_lines(check, judged)
     lines += rules
     lines += [
         f"seed {seed}: constant action +-1 (the saturated push) {saturated[seed]:.1f}, "

@@ -19,6 +19,7 @@ class RunResult:
     wall_s: float
     curve: list[tuple[int, float]]  # (env frame, mean evaluation return)
     control_of: str | None = None  # a control's run: the agent whose build it breaks (learn_check_controls)
+    precision: str = ""  # trainer.precision as the run logged it ("": not read, or no run)
 
     @property
     def final_return(self) -> float | None:

@@ -37,21 +37,38 @@ def largest_k_within(n: int, passed: int, runs: int, max_failure_rate: float) ->
     return max(fitting) if fitting else None
 
 
-def seed_rule_lines(check: dict) -> list[str]:
-    """One line per agent with recorded runs: the check's k of n and how often it fails a healthy build."""
+def seed_rule_lines(check: dict, precisions: dict[str, set[str]] | None = None) -> list[str]:
+    """One line per agent and precision: the check's k of n and how often it fails a healthy build.
+
+    ``recorded_runs`` holds each agent's record per ``trainer.precision``: a seed's outcome depends on
+    its rounding, and the records differ (fp32 and bf16 on the same CPU, docs/learning-check.md), so
+    pooling them would state one rate for two different checks. ``precisions``: agent -> the
+    precisions of the runs judged now (from their MLflow params); absent: every recorded one."""
     n = len(check["seeds"])
     k = n if check.get("min_passing_seeds") is None else int(check["min_passing_seeds"])
     limit = float(check["max_healthy_failure_rate"])  # its default is set where the config is loaded
+    within = f"within {limit:.0%}"
     lines = []
     records = check["recorded_runs"]
     for agent in (a for a in check.get("agents", records) if a in records):
-        passed, runs = records[agent]["passed"], records[agent]["runs"]
-        rate = healthy_failure_rate(n, k, passed, runs)
-        best = largest_k_within(n, passed, runs, limit)
-        within = f"within {limit:.0%}"
-        strictest = f"the strictest k {within}: {best}" if best else f"no k of {n} is {within}"
-        lines.append(
-            f"{agent}: at least {k} of {n} seeds must pass; a healthy build fails that an estimated "
-            f"{rate:.1%} of the time ({passed} of {runs} recorded healthy runs passed; {strictest})"
-        )
+        judged = (precisions or {}).get(agent) or set(records[agent])
+        for precision in sorted(judged):
+            head = f"{agent} in {precision}: at least {k} of {n} seeds must pass;"
+            if precision not in records[agent]:
+                lines.append(
+                    f"{head} no healthy run is recorded in {precision}: how often that fails a healthy "
+                    "build is unknown"
+                )
+                continue
+            passed, runs = records[agent][precision]["passed"], records[agent][precision]["runs"]
+            rate = healthy_failure_rate(n, k, passed, runs)
+            best = largest_k_within(n, passed, runs, limit)
+            strictest = f"the strictest k {within}: {best}" if best else f"no k of {n} is {within}"
+            tail = (
+                "" if rate <= limit else f"; NOT {within}: in {precision} a fail says little about the build"
+            )
+            lines.append(
+                f"{head} a healthy build fails that an estimated {rate:.1%} of the time ({passed} of "
+                f"{runs} recorded healthy runs in {precision} passed; {strictest}){tail}"
+            )
     return lines
