@@ -12,13 +12,12 @@ converted to its convention ([0, 2 pad] against our [-pad, pad]). Ours runs thro
 
 It prints both agents' critic and actor losses per update, and the largest difference of every
 network's weights (the target critic included) from DrQ-v2's, twice: for our update as it is, and
-for our update with the random shift's sampling grid computed with DrQ-v2's arithmetic. The two
-grids are equal in exact arithmetic and round differently (both ~2e-6 pixel off the integer
-positions at 84 px); the second run leaves only our soft update's lerp against DrQ-v2's
-tau * w + (1 - tau) * w' (an ulp of the target critic). The first shows what one rounding
-difference in the input does: Adam's first steps are near lr * sign(gradient), so entries whose
-gradient the rounding tips over end up to 2 lr apart, and the runs part from there. Nothing here is needed
-to train; it is the evidence that the update is DrQ-v2's, to rerun after changing the agent. fp32, CPU.
+for our update with two computations written as DrQ-v2 writes them, equal in exact arithmetic but
+rounded differently (``drqv2_arithmetic``: the random shift's sampling grid and the soft update).
+The second should match DrQ-v2 bit for bit; the first shows what rounding alone does. Adam's first
+steps are near lr * sign(gradient), so entries whose gradient a rounding tips over end up to 2 lr
+apart, and two roundings of one run part from there. Nothing here is needed to train; it is the
+evidence that the update is DrQ-v2's, to rerun after changing the agent. fp32, CPU.
 """
 
 from __future__ import annotations
@@ -33,6 +32,7 @@ from pathlib import Path
 import torch
 import torch.nn.functional as F
 
+import shiftnorm.agents.drqv2 as drqv2_module
 from shiftnorm.agents.drqv2 import DrQV2
 from shiftnorm.aug.random_shift import RandomShift
 from shiftnorm.data.batch import Batch
@@ -98,11 +98,12 @@ class Recorder:
 
 
 @contextmanager
-def drqv2_grid_arithmetic(pad: int) -> Iterator[None]:
-    """Our RandomShift computing its sampling grid with DrQ-v2's arithmetic (the padded image's first h
-    pixel centres plus (shift + pad) * 2 / size, against our centres pad..pad+h plus shift * 2 / size):
-    the same grid in exact arithmetic, other roundings of it (both ~2e-6 pixel off the integer
-    positions at 84 px), and the same draws."""
+def drqv2_arithmetic(pad: int) -> Iterator[None]:
+    """Our update with two computations written as DrQ-v2 writes them, the same in exact arithmetic:
+    the random shift's sampling grid (the padded image's first h pixel centres plus (shift + pad) *
+    2 / size, against our centres pad..pad+h plus shift * 2 / size; both ~2e-6 pixel off the integer
+    positions at 84 px) and the target critic's soft update (tau * w + (1 - tau) * w', against our
+    lerp). The draws stay the same."""
     original = RandomShift.forward
 
     def forward(self: RandomShift, x: torch.Tensor) -> torch.Tensor:
@@ -117,11 +118,17 @@ def drqv2_grid_arithmetic(pad: int) -> Iterator[None]:
         offset = (shift + pad).to(x.dtype).view(n, 1, 1, 2) * (2.0 / size)
         return F.grid_sample(padded, base + offset, padding_mode="zeros", align_corners=False)
 
-    RandomShift.forward = forward
+    def drqv2_soft_update(target: torch.nn.Module, online: torch.nn.Module, tau: float) -> None:
+        with torch.no_grad():  # DrQ-v2's utils.soft_update_params; ours is target.lerp_(online, tau)
+            for t, o in zip(target.parameters(), online.parameters(), strict=True):
+                t.copy_(tau * o + (1 - tau) * t)
+
+    soft_update = drqv2_module.soft_update
+    RandomShift.forward, drqv2_module.soft_update = forward, drqv2_soft_update
     try:
         yield
     finally:
-        RandomShift.forward = original
+        RandomShift.forward, drqv2_module.soft_update = original, soft_update
 
 
 def run_ours(agent: DrQV2, data: list[Batch]) -> tuple[list[tuple[float, float]], list]:
@@ -263,7 +270,7 @@ def main() -> None:
     theirs = upstream_agent()
     their_losses = run_upstream(drqv2, utils, theirs, data, draws)
     torch.manual_seed(args.seed + 1)
-    with drqv2_grid_arithmetic(HYPER["pad"]):
+    with drqv2_arithmetic(HYPER["pad"]):
         same_grid_losses, same_draws = run_ours(same_grid, data)
     assert all(torch.equal(a, b) for (_, a), (_, b) in zip(draws, same_draws, strict=True))
 
@@ -271,7 +278,7 @@ def main() -> None:
     for i, ((c, a), (tc, ta)) in enumerate(zip(ours_losses, their_losses, strict=True)):
         if i < 3 or i == len(data) - 1 or (i + 1) % max(1, len(data) // 5) == 0:
             print(f"{i + 1:>6} {c:>14.8f} {tc:>14.8f} {a:>12.8f} {ta:>12.8f}")
-    for label, losses in (("ours", ours_losses), ("ours, DrQ-v2's grid arithmetic", same_grid_losses)):
+    for label, losses in (("ours", ours_losses), ("ours, DrQ-v2's arithmetic", same_grid_losses)):
         worst = max(
             max(abs(c - tc), abs(a - ta)) / max(abs(tc), abs(ta), 1e-12)
             for (c, a), (tc, ta) in zip(losses, their_losses, strict=True)
@@ -283,7 +290,7 @@ def main() -> None:
     for name in ("encoder", "actor", "critic", "critic_target"):
         diff = max_abs_difference(getattr(ours, name), getattr(theirs, name))
         same = max_abs_difference(getattr(same_grid, name), getattr(theirs, name))
-        print(f"  {name:>13}: ours {diff:.2e}; with DrQ-v2's grid arithmetic {same:.2e}")
+        print(f"  {name:>13}: ours {diff:.2e}; with DrQ-v2's arithmetic {same:.2e}")
 
 
 if __name__ == "__main__":
