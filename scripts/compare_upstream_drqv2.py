@@ -132,10 +132,9 @@ def drqv2_arithmetic(pad: int) -> Iterator[None]:
 
 
 def run_ours(agent: DrQV2, data: list[Batch]) -> tuple[list[tuple[float, float]], list]:
-    import lightning as L
-    from torch.utils.data import DataLoader
-
-    from shiftnorm.data.fixed_batches import FixedBatches
+    """Our update through Lightning on ``data`` (the tests' harness: one epoch on the CPU, fp32)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from tests.agent_harness import fit_on
 
     losses: list[tuple[float, float]] = []
     critic_loss, actor_loss = agent.critic_loss, agent.actor_loss
@@ -151,17 +150,8 @@ def run_ours(agent: DrQV2, data: list[Batch]) -> tuple[list[tuple[float, float]]
         return loss
 
     agent.critic_loss, agent.actor_loss = keep_critic, keep_actor
-    trainer = L.Trainer(
-        max_epochs=1,
-        logger=False,
-        enable_checkpointing=False,
-        enable_progress_bar=False,
-        enable_model_summary=False,
-        accelerator="cpu",
-        precision="32-true",
-    )
     with Recorder() as rec:
-        trainer.fit(agent, DataLoader(FixedBatches(data), batch_size=None))
+        fit_on(agent, data)
     return losses, rec.draws
 
 
