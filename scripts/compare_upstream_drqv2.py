@@ -38,8 +38,20 @@ from shiftnorm.aug.random_shift import RandomShift
 from shiftnorm.data.batch import Batch
 
 # DrQ-v2's config (cfgs/config.yaml; cartpole_swingup is "easy": linear(1.0,0.1,100000))
-HYPER = {"lr": 1e-4, "feature_dim": 50, "critic_target_tau": 0.01, "stddev_clip": 0.3, "pad": 4}
-SCHEDULE = (1.0, 0.1, 100_000)
+TASK = (
+    "cartpole_swingup"  # its exploration schedule (the config's, as DrQ-v2's "easy": linear(1.0,0.1,100000))
+)
+
+
+def our_hyperparameters() -> dict:
+    """DrQ-v2's hyperparameters as this project's config holds them (conf/agent/drqv2.yaml and the
+    task's stddev_schedule), so the comparison runs on the values training uses, stated once."""
+    from omegaconf import OmegaConf
+
+    from shiftnorm.config.compose import compose_config
+
+    model = compose_config(["agent=drqv2", f"task={TASK}"]).agent.model
+    return OmegaConf.to_container(model, resolve=True)
 
 
 def load_upstream(path: Path):
@@ -51,23 +63,12 @@ def load_upstream(path: Path):
 
 
 def batches(n: int, size: int, batch_size: int, seed: int) -> list[Batch]:
-    g = torch.Generator().manual_seed(seed)
-    out = []
-    for i in range(n):
-        obs = torch.randint(0, 256, (batch_size, 9, size, size), generator=g, dtype=torch.uint8)
-        out.append(
-            Batch(
-                obs=obs,
-                action=torch.rand(batch_size, 1, generator=g) * 2 - 1,
-                reward=torch.rand(batch_size, 1, generator=g) * 3,
-                discount=torch.full((batch_size, 1), 0.99**3),
-                # the next view: the same scene moved by a pixel, as consecutive frames are alike
-                next_obs=torch.roll(obs, 1, dims=-1),
-                frames=8000 + 16 * i,
-                env_steps=1000 + 2 * i,  # past the uniform-exploration steps, early in the schedule
-            )
-        )
-    return out
+    """Synthetic replay batches (the tests' random_batch), past the uniform-exploration steps."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from tests.agent_harness import random_batch
+
+    obs = (9, size, size)
+    return [random_batch(obs, 1, batch_size, seed=seed * 100_000 + i, frames=8000 + 16 * i) for i in range(n)]
 
 
 class Recorder:
@@ -155,11 +156,10 @@ def run_ours(agent: DrQV2, data: list[Batch]) -> tuple[list[tuple[float, float]]
     return losses, rec.draws
 
 
-def run_upstream(drqv2, utils, agent, data: list[Batch], draws: list) -> list[tuple[float, float]]:
+def run_upstream(drqv2, utils, agent, data: list[Batch], draws: list, pad: int) -> list[tuple[float, float]]:
     """DrQ-v2's DrQV2Agent.update on the same batches, its randint and _standard_normal replaced by
     our recorded draws, in the order it makes them."""
     queue = list(draws)
-    pad = HYPER["pad"]
 
     def replay_randint(low, high, size, device=None, dtype=None):
         kind, ours = queue.pop(0)
@@ -214,23 +214,24 @@ def main() -> None:
     parser.add_argument("--drqv2", type=Path, required=True, help="a clone of facebookresearch/drqv2")
     parser.add_argument("--updates", type=int, default=100)
     parser.add_argument("--batch-size", type=int, default=32)
-    parser.add_argument("--hidden-dim", type=int, default=1024)
+    parser.add_argument("--hidden-dim", type=int, help="default: the config's (Table 3: 1024)")
     parser.add_argument("--seed", type=int, default=1)
     args = parser.parse_args()
     drqv2, utils = load_upstream(args.drqv2)
     torch.manual_seed(args.seed)
-    init, final, duration = SCHEDULE
+    hyper = our_hyperparameters()
+    schedule = hyper["stddev_schedule"]
     ours = DrQV2(
         obs_shape=(9, 84, 84),  # DrQ-v2's encoder fixes 84x84 (repr_dim 32 * 35 * 35)
         action_shape=(1,),
-        lr=HYPER["lr"],
-        feature_dim=HYPER["feature_dim"],
-        hidden_dim=args.hidden_dim,
-        critic_target_tau=HYPER["critic_target_tau"],
-        stddev_schedule={"init": init, "final": final, "duration_steps": duration},
-        stddev_clip=HYPER["stddev_clip"],
+        lr=hyper["lr"],
+        feature_dim=hyper["feature_dim"],
+        hidden_dim=args.hidden_dim or hyper["hidden_dim"],
+        critic_target_tau=hyper["critic_target_tau"],
+        stddev_schedule=schedule,
+        stddev_clip=hyper["stddev_clip"],
         num_expl_steps=0,
-        shift_pad=HYPER["pad"],
+        shift_pad=hyper["shift_pad"],
         log_every_frames=10**9,
     )
     initial = copy.deepcopy(ours)  # the starting weights, for each DrQ-v2 agent below
@@ -240,14 +241,14 @@ def main() -> None:
             obs_shape=(9, 84, 84),
             action_shape=(1,),
             device="cpu",
-            lr=HYPER["lr"],
-            feature_dim=HYPER["feature_dim"],
-            hidden_dim=args.hidden_dim,
-            critic_target_tau=HYPER["critic_target_tau"],
+            lr=hyper["lr"],
+            feature_dim=hyper["feature_dim"],
+            hidden_dim=args.hidden_dim or hyper["hidden_dim"],
+            critic_target_tau=hyper["critic_target_tau"],
             num_expl_steps=0,
             update_every_steps=1,  # the caller decides when to update; here every batch
-            stddev_schedule=f"linear({init},{final},{duration})",
-            stddev_clip=HYPER["stddev_clip"],
+            stddev_schedule=f"linear({schedule['init']},{schedule['final']},{schedule['duration_steps']})",
+            stddev_clip=hyper["stddev_clip"],
             use_tb=True,
         )
         copy_ours_into_theirs(initial, theirs)
@@ -258,9 +259,9 @@ def main() -> None:
     torch.manual_seed(args.seed + 1)
     ours_losses, draws = run_ours(ours, data)
     theirs = upstream_agent()
-    their_losses = run_upstream(drqv2, utils, theirs, data, draws)
+    their_losses = run_upstream(drqv2, utils, theirs, data, draws, hyper["shift_pad"])
     torch.manual_seed(args.seed + 1)
-    with drqv2_arithmetic(HYPER["pad"]):
+    with drqv2_arithmetic(hyper["shift_pad"]):
         same_grid_losses, same_draws = run_ours(same_grid, data)
     assert all(torch.equal(a, b) for (_, a), (_, b) in zip(draws, same_draws, strict=True))
 
@@ -276,7 +277,7 @@ def main() -> None:
         print(
             f"{label}: largest relative difference of a loss from DrQ-v2's, {len(data)} updates: {worst:.2e}"
         )
-    print(f"weights' largest absolute difference from DrQ-v2's after {len(data)} updates (lr {HYPER['lr']}):")
+    print(f"weights' largest absolute difference from DrQ-v2's after {len(data)} updates (lr {hyper['lr']}):")
     for name in ("encoder", "actor", "critic", "critic_target"):
         diff = max_abs_difference(getattr(ours, name), getattr(theirs, name))
         same = max_abs_difference(getattr(same_grid, name), getattr(theirs, name))
