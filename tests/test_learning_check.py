@@ -264,6 +264,18 @@ def _log_run(
     client.set_terminated(run.info.run_id, status)
 
 
+def test_a_run_logged_as_precision_32_is_judged_as_32_true(tmp_path: Path) -> None:
+    """trainer.precision=32 and 32-true are one precision (the config takes both): one record."""
+    import mlflow
+
+    from shiftnorm.learn_check import read_newest_run
+
+    client = mlflow.MlflowClient(f"sqlite:///{tmp_path}/mlflow.db")
+    experiment = client.create_experiment("learn-check")
+    _log_run(client, experiment, "drqv2-cartpole_swingup-s1", [(0, 25.0)], "FINISHED", precision="32")
+    assert read_newest_run(tmp_path, "drqv2-cartpole_swingup-s1")[3] == "32-true"
+
+
 def test_no_train_judges_the_newest_runs_in_the_store_and_passes_them(tmp_path: Path, capsys) -> None:
     """The command's pass path: runs in <work>/mlflow.db (logged here through MLflow's client: a
     learner that reached 200, the random policy at ~21) judged by --no-train against the shipped

@@ -40,6 +40,7 @@ from shiftnorm.runtime.tracking import git_commit, newest_run
 EVAL_METRIC = "eval/episode_reward"
 EXPERIMENT = "learn-check"  # the MLflow experiment of the check's runs, in <work>/mlflow.db
 RECORD_PRECISIONS = ("32-true", "bf16-mixed", "16-mixed")  # trainer.precision as a run logs it
+PRECISION_ALIASES = {"32": "32-true"}  # the config accepts both spellings of fp32 (config/keys.py)
 
 
 def load_check_config(path: Path) -> dict[str, Any]:
@@ -174,7 +175,8 @@ def read_newest_run(work: Path, run_name: str) -> tuple[str, str, list[tuple[int
         return "", "NOT_STARTED", [], ""
     history = mlflow.MlflowClient(uri).get_metric_history(run.info.run_id, EVAL_METRIC)
     curve = sorted((int(m.step), float(m.value)) for m in history)
-    return run.info.run_id, run.info.status, curve, run.data.params.get("trainer.precision", "")
+    precision = run.data.params.get("trainer.precision", "")
+    return run.info.run_id, run.info.status, curve, PRECISION_ALIASES.get(precision, precision)
 
 
 def write_curve(result: RunResult, folder: Path) -> Path:
