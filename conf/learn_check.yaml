@@ -42,8 +42,8 @@ score_last_evals: 2
 # healthy build (shiftnorm.learn_check_rates: beta-binomial from the record) is at most
 # max_healthy_failure_rate. The command states the rate for the precision its runs used. In
 # bf16-mixed one k for both allows k = 1 only (DrQ-v2 3 of 3: 0.8%, k = 2: 4.0%; ShiftNorm 3 of
-# 4: 2.4%, k = 2: 10.3%); in 32-true no k is within 5% (DrQ-v2 0 of 2: 37.5% at k = 1; ShiftNorm
-# 1 of 2: 10.7%), so in fp32 the check is not calibrated (docs/learning-check.md). The old rule, every one of 2 seeds,
+# 4: 2.4%, k = 2: 10.3%); in 32-true ShiftNorm's 2 of 3 allows k = 1 (4.8%) and DrQ-v2's 0 of 3
+# no k (44.4% at k = 1), so in fp32 the check is not calibrated for DrQ-v2 (docs/learning-check.md). The old rule, every one of 2 seeds,
 # failed a healthy build an estimated 52% (DrQ-v2) and 64% (ShiftNorm), precisions pooled.
 min_passing_seeds: 1
 max_healthy_failure_rate: 0.05
@@ -55,10 +55,10 @@ max_healthy_failure_rate: 0.05
 recorded_runs:
   drqv2:
     bf16-mixed: {passed: 3, runs: 3}  # K seed 1, J seed 2 (AMX, eager), V seed 1 (EPYC, compile)
-    32-true: {passed: 0, runs: 2}  # fail: Y seed 1, Z1 seed 2 (EPYC)
+    32-true: {passed: 0, runs: 3}  # fail: Y seed 1, Z1 seed 2, Z3 seed 3 (EPYC)
   shiftnorm:
     bf16-mixed: {passed: 3, runs: 4}  # pass: N seeds 1, 2 (AMX), T seed 1 (EPYC, compile); fail: P seed 1 (another reduction)
-    32-true: {passed: 1, runs: 2}  # pass: Z2 seed 2 (EPYC); fail: Q seed 1
+    32-true: {passed: 2, runs: 3}  # pass: Z2 seed 2, Z4 seed 3 (EPYC); fail: Q seed 1
 # Negative controls (src/shiftnorm/learn_check_controls.py): the same command on this code with one
 # patch applied, judged against its agent's threshold; the check fails if a control reaches it (then
 # it cannot tell that broken build from a healthy one). A control whose run fails (NaN) is caught.
