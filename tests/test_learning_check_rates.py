@@ -83,7 +83,7 @@ def test_the_search_over_several_components_beats_the_best_action_on_the_diagona
     assert best_constant_action_return("reacher_easy", 1, 1, levels=3, sweeps=0) == pytest.approx(diagonal)
 
 
-def test_the_check_states_its_seed_rule_per_precision_and_keeps_bf16_within_its_bound() -> None:
+def test_the_check_states_its_seed_rule_per_precision_and_keeps_calibrated_records_within_bound() -> None:
     from shiftnorm.config.compose import CONF_DIR
     from shiftnorm.learn_check import load_check_config
     from shiftnorm.learn_check_rates import seed_rule_lines
@@ -112,11 +112,12 @@ def test_the_check_states_its_seed_rule_per_precision_and_keeps_bf16_within_its_
         "shiftnorm in 32-true",
         "shiftnorm in bf16-mixed",
     ]
-    # the shipped config: in bf16-mixed, where it is calibrated, a new recorded failure that pushes its
-    # rule past its bound fails here; fp32 (32-true) is not yet calibrated (docs/learning-check.md)
+    # the shipped config: where it is calibrated (both learners in bf16-mixed, ShiftNorm in 32-true), a
+    # new recorded failure that pushes its rule past its bound fails here; DrQ-v2 in 32-true is not
+    # calibrated (0 of 3 recorded: 44.4%, docs/learning-check.md)
     real = load_check_config(CONF_DIR / "learn_check.yaml")
     n, k = len(real["seeds"]), real["min_passing_seeds"] or len(real["seeds"])
-    for agent in real["agents"]:
-        record = real["recorded_runs"][agent]["bf16-mixed"]
+    for agent, precision in [("drqv2", "bf16-mixed"), ("shiftnorm", "bf16-mixed"), ("shiftnorm", "32-true")]:
+        record = real["recorded_runs"][agent][precision]
         rate = healthy_failure_rate(n, k, record["passed"], record["runs"])
-        assert rate <= real["max_healthy_failure_rate"], (agent, rate)
+        assert rate <= real["max_healthy_failure_rate"], (agent, precision, rate)
