@@ -62,7 +62,9 @@ recorded_runs:
 # Negative controls (src/shiftnorm/learn_check_controls.py): the same command on this code with one
 # patch applied, judged against its agent's threshold; the check fails if a control reaches it (then
 # it cannot tell that broken build from a healthy one). A control whose run fails (NaN) is caught.
-# Measured once (docs/learning-check.md, 2026-12-21): blind, seed 1, 74.8 (the saturated push); the others not yet run.
+# Measured on seed 1 (docs/learning-check.md, 2026-12-21): blind 74.8 and action_one_step_off 74.8 (the
+# saturated push) are caught; no_bootstrap_discount scored 164.6 (run Z5): at this budget it does not
+# break learning, so the check fails on it; actor_sign not run in the current modes (0.7 and 0.02 before).
 controls:
   blind:
     agent: drqv2
