@@ -37,10 +37,11 @@ from shiftnorm.agents.drqv2 import DrQV2
 from shiftnorm.aug.random_shift import RandomShift
 from shiftnorm.data.batch import Batch
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the tests' harness, shared with this script
+from tests.agent_harness import fit_on, random_batch
+
 # DrQ-v2's config (cfgs/config.yaml; cartpole_swingup is "easy": linear(1.0,0.1,100000))
-TASK = (
-    "cartpole_swingup"  # its exploration schedule (the config's, as DrQ-v2's "easy": linear(1.0,0.1,100000))
-)
+TASK = "cartpole_swingup"  # its stddev_schedule is the config's, DrQ-v2's "easy" one
 
 
 def our_hyperparameters() -> dict:
@@ -64,9 +65,6 @@ def load_upstream(path: Path):
 
 def batches(n: int, size: int, batch_size: int, seed: int) -> list[Batch]:
     """Synthetic replay batches (the tests' random_batch), past the uniform-exploration steps."""
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from tests.agent_harness import random_batch
-
     obs = (9, size, size)
     return [random_batch(obs, 1, batch_size, seed=seed * 100_000 + i, frames=8000 + 16 * i) for i in range(n)]
 
@@ -134,9 +132,6 @@ def drqv2_arithmetic(pad: int) -> Iterator[None]:
 
 def run_ours(agent: DrQV2, data: list[Batch]) -> tuple[list[tuple[float, float]], list]:
     """Our update through Lightning on ``data`` (the tests' harness: one epoch on the CPU, fp32)."""
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from tests.agent_harness import fit_on
-
     losses: list[tuple[float, float]] = []
     critic_loss, actor_loss = agent.critic_loss, agent.actor_loss
 
