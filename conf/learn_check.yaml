@@ -63,8 +63,9 @@ recorded_runs:
 # patch applied, judged against its agent's threshold; the check fails if a control reaches it (then
 # it cannot tell that broken build from a healthy one). A control whose run fails (NaN) is caught.
 # Measured on seed 1 (docs/learning-check.md, 2026-12-21): blind 74.8 and action_one_step_off 74.8 (the
-# saturated push) are caught; no_bootstrap_discount scored 164.6 (run Z5): at this budget it does not
-# break learning, so the check fails on it; actor_sign not run in the current modes (0.7 and 0.02 before).
+# saturated push) are caught; actor_sign not run in the current modes (0.7 and 0.02 before). The issue's
+# other example, the n-step target bootstrapped with discount 1 (patch in commit a51a265), is no broken
+# build at this budget: it learned like the healthy run (164.6, run Z5), so reward_shuffle replaces it.
 controls:
   blind:
     agent: drqv2
@@ -74,10 +75,10 @@ controls:
     agent: drqv2
     patch: learn_check_controls/action-one-step-off.patch
     breaks: each transition's action is the one taken a step later
-  no_bootstrap_discount:
+  reward_shuffle:
     agent: drqv2
-    patch: learn_check_controls/no-bootstrap-discount.patch
-    breaks: the n-step target bootstraps with discount 1 instead of gamma^n
+    patch: learn_check_controls/reward-batch-shuffle.patch
+    breaks: each sampled transition's n-step reward is another transition's of the batch
   actor_sign:
     agent: drqv2
     patch: learn_check_controls/actor-sign.patch
