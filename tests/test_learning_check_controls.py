@@ -22,17 +22,17 @@ from shiftnorm.replay.sampler import NStepSampler
 from shiftnorm.replay.storage import FrameRingStorage
 
 CHECK = load_check_config(CONF_DIR / "learn_check.yaml")
-SAMPLER_CONTROLS = ("blind", "action_one_step_off", "no_bootstrap_discount")
+SAMPLER_CONTROLS = ("blind", "action_one_step_off", "reward_shuffle")
 
 
 def _storage() -> FrameRingStorage:
-    """Two 40-step episodes, each frame and action numbered by its step, rewards 1."""
+    """Two 40-step episodes, each frame, action and reward numbered by its step."""
     storage = FrameRingStorage(200, (3, 4, 4), (1,))
     for episode in range(2):
         for t in range(40):
             step = 40 * episode + t
             frame = np.full((3, 4, 4), step % 250, np.uint8)
-            storage.add(frame, np.array([step], np.float32), 1.0, 1.0, t == 0)
+            storage.add(frame, np.array([step], np.float32), float(step), 1.0, t == 0)
     return storage
 
 
@@ -61,10 +61,11 @@ def test_each_sampler_control_applies_and_breaks_what_it_names(name: str, tmp_pa
     elif name == "action_one_step_off":  # the action taken a step later (actions here are step numbers)
         np.testing.assert_array_equal(broken.action, real.action + 1)
         same -= {"action"}
-    else:  # gamma^n dropped from the bootstrap
-        np.testing.assert_allclose(real.discount, 0.99**3, rtol=1e-6)
-        np.testing.assert_array_equal(broken.discount, np.ones_like(real.discount))
-        same -= {"discount"}
+    else:  # transition i gets transition i-1's n-step reward: r_{p+1} + 0.99 r_{p+2} + 0.99^2 r_{p+3}
+        earned = [p + 1 + 0.99 * (p + 2) + 0.99**2 * (p + 3) for p in positions]
+        np.testing.assert_allclose(real.reward[:, 0], earned, rtol=1e-6)
+        np.testing.assert_allclose(broken.reward[:, 0], np.roll(earned, 1), rtol=1e-6)
+        same -= {"reward"}
     for key in same:
         np.testing.assert_array_equal(getattr(broken, key), getattr(real, key), err_msg=key)
 
