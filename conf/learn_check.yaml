@@ -64,9 +64,9 @@ recorded_runs:
 # it cannot tell that broken build from a healthy one). A control whose run fails (NaN) is caught.
 # Measured on seed 1 (docs/learning-check.md, 2026-12-21): blind 74.8, action_one_step_off 74.8 and
 # reward_shuffle 74.7 (run Z6; the saturated push) are caught; actor_sign not run in the current modes
-# (0.7 and 0.02 before). The issue's
-# other example, the n-step target bootstrapped with discount 1 (patch in commit a51a265), is no broken
-# build at this budget: it learned like the healthy run (164.6, run Z5), so reward_shuffle replaces it.
+# (0.7 and 0.02 before). The issue's other example, the n-step target bootstrapped with discount 1
+# (patch in commit a51a265), is no broken build at this budget: it learned like the healthy run
+# (164.6, run Z5), so reward_shuffle replaces it.
 controls:
   blind:
     agent: drqv2
