@@ -55,10 +55,10 @@ max_healthy_failure_rate: 0.05
 recorded_runs:
   drqv2:
     bf16-mixed: {passed: 3, runs: 3}  # K seed 1, J seed 2 (AMX, eager), V seed 1 (EPYC, compile)
-    32-true: {passed: 0, runs: 3}  # fail: Y seed 1, Z1 seed 2, Z3 seed 3 (EPYC)
+    32-true: {passed: 0, runs: 4}  # fail: Y seed 1, Z1 seed 2, Z3 seed 3, Z7 seed 4 (EPYC)
   shiftnorm:
     bf16-mixed: {passed: 3, runs: 4}  # pass: N seeds 1, 2 (AMX), T seed 1 (EPYC, compile); fail: P seed 1 (another reduction)
-    32-true: {passed: 2, runs: 3}  # pass: Z2 seed 2, Z4 seed 3 (EPYC); fail: Q seed 1
+    32-true: {passed: 3, runs: 4}  # pass: Z2 seed 2, Z4 seed 3, Z8 seed 4 (EPYC); fail: Q seed 1
 # Negative controls (src/shiftnorm/learn_check_controls.py): the same command on this code with one
 # patch applied, judged against its agent's threshold; the check fails if a control reaches it (then
 # it cannot tell that broken build from a healthy one). A control whose run fails (NaN) is caught.
