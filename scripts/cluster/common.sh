@@ -10,3 +10,13 @@ PG_BIN=$(ls -d /usr/lib/postgresql/*/bin 2>/dev/null | sort -V | tail -1)
 export SLURM_CONF="$CLUSTER_DIR/slurm.conf"
 MLFLOW_URI="http://127.0.0.1:$MLFLOW_PORT"
 say() { echo "cluster: $*"; }
+
+# The start time of process $1 (clock ticks after boot: field 22 of /proc/PID/stat, read after the
+# command name, which may hold spaces). With the pid it names one process: a pid the kernel has since
+# given to another process does not pass for the one recorded.
+proc_start() {
+    local stat fields
+    stat=$(cat "/proc/$1/stat" 2>/dev/null) || return 1
+    read -r -a fields <<< "${stat##*) }"
+    echo "${fields[19]}"
+}

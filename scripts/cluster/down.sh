@@ -21,7 +21,8 @@ tac "$CLUSTER_DIR/pids" | while read -r name pid; do
         say "$name ($pid) did not stop on SIGTERM: killed"
     fi
 done
-# job steps that outlived slurmd (proctrack/linuxproc tracks them by parent pid only)
-pkill -KILL -f "slurmstepd: \[" 2>/dev/null
-rm -f "$CLUSTER_DIR/pids"
+# job steps that outlived slurmd (proctrack/linuxproc tracks them by parent pid only); only where this
+# cluster had a slurmd, never another Slurm's steps
+if grep -q "^slurmd " "$CLUSTER_DIR/pids"; then pkill -KILL -f "slurmstepd: \[" 2>/dev/null; fi
+rm -f "$CLUSTER_DIR/pids" "$CLUSTER_DIR/owner"
 say "stopped"

@@ -19,7 +19,10 @@ t0=$(date +%s)
 phase_start=$t0
 phase() { local now; now=$(date +%s); echo "cluster-smoke: phase '$1' took $((now - phase_start)) s"; phase_start=$now; }
 
-trap 'bash "$here/down.sh"' EXIT
+# this smoke owns the cluster up.sh starts: its EXIT trap stops it, and a later run that finds it after
+# this one was killed (no trap) stops it first (claim.sh); a cluster this smoke does not own is left alone
+export SHIFTNORM_CLUSTER_OWNER=$$
+trap '[ "$(cut -d" " -f1 "$CLUSTER_DIR/owner" 2>/dev/null)" = "$$" ] && bash "$here/down.sh"' EXIT
 rc=0
 bash "$here/up.sh" || rc=$?
 [ "$rc" -eq 0 ] || exit "$rc"

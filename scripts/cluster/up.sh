@@ -43,11 +43,12 @@ fi
 "$MLFLOW_BIN" --version >/dev/null 2>&1 || { say "FAILED: no MLflow at $MLFLOW_BIN (make install)"; exit 1; }
 "${MLFLOW_BIN%/mlflow}/python" -c "import psycopg" 2>/dev/null \
     || { say "FAILED: psycopg (PostgreSQL driver) is not installed next to MLflow (make install installs it)"; exit 1; }
-if [ -f "$CLUSTER_DIR/pids" ]; then
-    say "FAILED: a cluster from an earlier run is still recorded in $CLUSTER_DIR/pids: run scripts/cluster/down.sh"; exit 1
-fi
+bash "$here/claim.sh" || exit 1  # one in use: exit 1; one left behind by a killed run: stopped
 rm -rf "$CLUSTER_DIR"
 mkdir -p "$CLUSTER_DIR"/{state,spool,log,artifacts,pgsock}
+if [ -n "${SHIFTNORM_CLUSTER_OWNER:-}" ]; then  # who stops it (claim.sh: a cluster whose owner is gone was left behind)
+    echo "$SHIFTNORM_CLUSTER_OWNER $(proc_start "$SHIFTNORM_CLUSTER_OWNER")" > "$CLUSTER_DIR/owner"
+fi
 : > "$CLUSTER_DIR/pids"  # "<name> <pid>" of every daemon started here; down.sh stops exactly these
 
 # munge: Slurm's authentication. The package's post-install made /etc/munge/munge.key.
