@@ -42,46 +42,52 @@ score_last_evals: 2
 # healthy build (shiftnorm.learn_check_rates: beta-binomial from the record) is at most
 # max_healthy_failure_rate. The command states the rate for the precision its runs used. In
 # bf16-mixed one k for both allows k = 1 only (DrQ-v2 3 of 3: 0.8%, k = 2: 4.0%; ShiftNorm 3 of
-# 4: 2.4%, k = 2: 10.3%); in 32-true ShiftNorm's 2 of 3 allows k = 1 (4.8%) and DrQ-v2's 0 of 3
-# no k (44.4% at k = 1), so in fp32 the check is not calibrated for DrQ-v2 (docs/learning-check.md). The old rule, every one of 2 seeds,
-# failed a healthy build an estimated 52% (DrQ-v2) and 64% (ShiftNorm), precisions pooled.
+# 4: 2.4%, k = 2: 10.3%); in 32-true ShiftNorm's 4 of 6 allows k = 1 (2.7%; k = 2: 12.1%) and
+# DrQ-v2's 1 of 5 no k (27.3% at k = 1), so in fp32 the check is not calibrated for DrQ-v2
+# (docs/learning-check.md). The old rule, every one of 2 seeds, failed a healthy build an estimated
+# 52% (DrQ-v2) and 64% (ShiftNorm), precisions pooled.
 min_passing_seeds: 1
 max_healthy_failure_rate: 0.05
 # the healthy runs recorded at this budget and their verdicts at the thresholds above (score = mean of
 # the last 2 evaluations; docs/learning-check.md), per trainer.precision as the run logged it: a
-# seed's outcome depends on its rounding, and fp32 and bf16 differ on the same CPU. Each seed with
+# seed's outcome depends on its rounding (fp32 and bf16 differ on the same CPU, and so do 1 and 2
+# threads: Z8 and Z11, docs/learning-check.md). Each seed with
 # its rounding is one draw; P2 repeats N's rounding bitwise and U, R read the shift otherwise, so
 # they are not counted.
 recorded_runs:
   drqv2:
     bf16-mixed: {passed: 3, runs: 3}  # K seed 1, J seed 2 (AMX, eager), V seed 1 (EPYC, compile)
-    32-true: {passed: 0, runs: 4}  # fail: Y seed 1, Z1 seed 2, Z3 seed 3, Z7 seed 4 (EPYC)
+    32-true: {passed: 1, runs: 5}  # pass: Z9 seed 5; fail: Y seed 1, Z1 seed 2, Z3 seed 3, Z7 seed 4 (EPYC)
   shiftnorm:
     bf16-mixed: {passed: 3, runs: 4}  # pass: N seeds 1, 2 (AMX), T seed 1 (EPYC, compile); fail: P seed 1 (another reduction)
-    32-true: {passed: 3, runs: 4}  # pass: Z2 seed 2, Z4 seed 3, Z8 seed 4 (EPYC); fail: Q seed 1
+    32-true: {passed: 4, runs: 6}  # pass: Z2 seed 2, Z4 seed 3, Z8 seed 4, Z10 seed 5 (EPYC); fail: Q seed 1, Z11 seed 4 at 1 thread
 # Negative controls (src/shiftnorm/learn_check_controls.py): the same command on this code with one
 # patch applied, judged against its agent's threshold; the check fails if a control reaches it (then
 # it cannot tell that broken build from a healthy one). A control whose run fails (NaN) is caught.
-# Measured on seed 1 (docs/learning-check.md, 2026-12-21): blind 74.8, action_one_step_off 74.8 and
-# reward_shuffle 74.7 (run Z6; the saturated push) are caught; actor_sign not run in the current modes
-# (0.7 and 0.02 before). The issue's other example, the n-step target bootstrapped with discount 1
-# (patch in commit a51a265), is no broken build at this budget: it learned like the healthy run
-# (164.6, run Z5), so reward_shuffle replaces it.
+# Measured (docs/learning-check.md): DrQ-v2, seed 1, fast mode (2026-12-21): blind 74.8, action one
+# step off 74.8, reward_shuffle 74.7, caught; actor_sign not run in the current modes (0.7, 0.02
+# before). ShiftNorm, seed 2, fp32 (2026-12-22): blind 74.4, reward_shuffle 74.4 (caught); action one step off scored
+# 169.9, as the healthy build (170.9, Z2): no break at this budget, so it is no control any more
+# (patch in commit 6feffc9), nor is the n-step target bootstrapped with discount 1 (164.6, run Z5;
+# patch in commit a51a265). action_shuffle replaces it: 75.2 (caught, Z15).
+# The controls break ShiftNorm (a DrQ-v2 subclass: the sampler and actor-loss patches reach it), on seed
+# 2: in fp32 a control is only evidence where the healthy build of its agent passes the same seed, and
+# DrQ-v2's passes 1 of 5 there (Z9), ShiftNorm's seed 2 170.9 (Z2). Before 2026-12-22 they broke DrQ-v2.
 controls:
   blind:
-    agent: drqv2
+    agent: shiftnorm
     patch: learn_check_controls/blind-batch-shuffle.patch
     breaks: each sampled transition's observations are another transition's of the batch (acting sees the pixels)
-  action_one_step_off:
-    agent: drqv2
-    patch: learn_check_controls/action-one-step-off.patch
-    breaks: each transition's action is the one taken a step later
+  action_shuffle:
+    agent: shiftnorm
+    patch: learn_check_controls/action-batch-shuffle.patch
+    breaks: each sampled transition's action is another transition's of the batch
   reward_shuffle:
-    agent: drqv2
+    agent: shiftnorm
     patch: learn_check_controls/reward-batch-shuffle.patch
     breaks: each sampled transition's n-step reward is another transition's of the batch
   actor_sign:
-    agent: drqv2
+    agent: shiftnorm
     patch: learn_check_controls/actor-sign.patch
     breaks: the actor minimizes Q (the maximal break; runs F2 and O in docs/learning-check.md)
-control_seeds: [1]  # null: the learners' seeds; one seed keeps the whole check near 3 hours
+control_seeds: [2]  # null: the learners' seeds; one seed keeps the controls near 2 hours (4 x 25-30 min)

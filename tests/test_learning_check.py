@@ -256,9 +256,12 @@ def _log_run(
     curve: list[tuple[int, float]],
     status: str,
     precision: str = "32-true",
+    threads: str | None = None,
 ) -> None:
     run = client.create_run(experiment_id, run_name=name)
     client.log_param(run.info.run_id, "trainer.precision", precision)  # as shiftnorm-train logs it
+    if threads is not None:
+        client.set_tag(run.info.run_id, "env.torch_threads", threads)  # as log_environment tags it
     for frame, value in curve:
         client.log_metric(run.info.run_id, "eval/episode_reward", value, step=frame)
     client.set_terminated(run.info.run_id, status)
@@ -283,7 +286,7 @@ def test_no_train_judges_the_newest_runs_in_the_store_and_passes_them(tmp_path: 
     import mlflow
 
     config = {**CHECK, "agents": ["drqv2"], "seeds": [1], "agent_overrides": {}}
-    config |= {"controls": {"blind": CHECK["controls"]["blind"]}, "control_seeds": [1]}
+    config |= {"controls": {"blind": {**CHECK["controls"]["blind"], "agent": "drqv2"}}, "control_seeds": [1]}
     OmegaConf.save(OmegaConf.create(config), tmp_path / "check.yaml")
     work = tmp_path / "work"
     work.mkdir()
@@ -313,6 +316,78 @@ def test_no_train_judges_the_newest_runs_in_the_store_and_passes_them(tmp_path: 
     assert report["runs"][2]["control_of"] == "drqv2"
     with (work / "curves" / "drqv2-s1.csv").open() as f:
         assert [(int(r["frame"]), float(r["eval_return"])) for r in csv.DictReader(f)] == curve
+
+
+def test_no_train_also_from_judges_the_newest_run_of_each_name_across_several_stores(
+    tmp_path: Path, capsys
+) -> None:
+    """Seeds trained in separate work folders are judged together: each run is the newest of its name
+    across --work and --also-from, whichever store holds it. Here the newer learner run is in the
+    second store and the newer control run in the first, so neither "first store wins" nor "last
+    store wins" would pass: the older control (190) would reach the threshold and fail the check,
+    the older learner (FAILED) would fail it too. The threads each run logged are reported."""
+    import time
+
+    import mlflow
+
+    config = {**CHECK, "agents": ["drqv2"], "seeds": [1], "agent_overrides": {}}
+    config |= {"controls": {"blind": {**CHECK["controls"]["blind"], "agent": "drqv2"}}, "control_seeds": [1]}
+    OmegaConf.save(OmegaConf.create(config), tmp_path / "check.yaml")
+    first, second = tmp_path / "a", tmp_path / "b"
+    clients = {}
+    for folder in (first, second):
+        folder.mkdir()
+        clients[folder] = mlflow.MlflowClient(f"sqlite:///{folder}/mlflow.db")
+        clients[folder].create_experiment("learn-check")
+    ids = {folder: clients[folder].get_experiment_by_name("learn-check").experiment_id for folder in clients}
+
+    def log(folder: Path, *args, **kwargs) -> None:
+        _log_run(clients[folder], ids[folder], *args, **kwargs)
+        time.sleep(0.01)  # distinct start times (milliseconds)
+
+    log(first, "random-cartpole_swingup-s1", [(0, 20.0), (10000, 22.0)], "FINISHED")
+    log(first, "drqv2-cartpole_swingup-s1", [(0, 25.0)], "FAILED")
+    log(second, "control-blind-cartpole_swingup-s1", [(0, 25.0), (20000, 190.0)], "FINISHED")
+    curve = [(0, 25.0), (10000, 190.0), (20000, 200.0)]  # scores 195
+    log(second, "drqv2-cartpole_swingup-s1", curve, "FINISHED", threads="1")
+    log(first, "control-blind-cartpole_swingup-s1", [(0, 25.0), (20000, 70.0)], "FINISHED", threads="2")
+    argv = ["--config", str(tmp_path / "check.yaml"), "--work", str(first), "--no-train"]
+    main([*argv, "--also-from", str(second), "num_eval_episodes=1"])
+    out = capsys.readouterr().out
+    assert "learning check passed (3 runs" in out
+    report = json.loads((first / "learn-check.json").read_text())
+    assert [(r["agent"], r["status"], r["score"], r["threads"]) for r in report["runs"]] == [
+        ("random", "FINISHED", 21.0, ""),
+        ("drqv2", "FINISHED", 195.0, "1"),
+        ("blind", "FINISHED", 47.5, "2"),
+    ]
+    drqv2_line = next(line for line in out.splitlines() if line.startswith("drqv2 "))
+    assert "32-true, 1" in drqv2_line
+    # each run's wall time is MLflow's (end minus start), not the 0 of a run not trained now
+    for r in report["runs"]:
+        info = mlflow.MlflowClient(f"sqlite:///{first if r['agent'] != 'drqv2' else second}/mlflow.db")
+        run = info.get_run(r["run_id"]).info
+        assert r["wall_s"] == pytest.approx((run.end_time - run.start_time) / 1000) and r["wall_s"] >= 0
+
+
+def test_also_from_is_refused_without_no_train_or_without_a_store(tmp_path: Path, capsys) -> None:
+    """--also-from only reads (runs train into --work alone), and only a folder with a check's store;
+    a bad use exits 2 in one line and writes nothing."""
+    work = tmp_path / "work"
+    with pytest.raises(SystemExit) as exc:
+        main(["--agents", "drqv2", "--work", str(work), "--also-from", str(tmp_path)])
+    assert exc.value.code == 2
+    assert capsys.readouterr().err.strip().splitlines() == [
+        "shiftnorm-learn-check: --also-from: only with --no-train (runs train into --work alone)"
+    ]
+    with pytest.raises(SystemExit) as exc:
+        main(["--agents", "drqv2", "--work", str(work), "--no-train", "--also-from", str(tmp_path)])
+    assert exc.value.code == 2
+    assert capsys.readouterr().err.strip().splitlines() == [
+        f"shiftnorm-learn-check: --also-from {tmp_path}: no MLflow store {tmp_path / 'mlflow.db'} "
+        "(allowed: a check's --work)"
+    ]
+    assert not work.exists()
 
 
 @pytest.mark.system

@@ -22,7 +22,7 @@ from shiftnorm.replay.sampler import NStepSampler
 from shiftnorm.replay.storage import FrameRingStorage
 
 CHECK = load_check_config(CONF_DIR / "learn_check.yaml")
-SAMPLER_CONTROLS = ("blind", "action_one_step_off", "reward_shuffle")
+SAMPLER_CONTROLS = ("blind", "action_shuffle", "reward_shuffle")
 
 
 def _storage() -> FrameRingStorage:
@@ -58,8 +58,9 @@ def test_each_sampler_control_applies_and_breaks_what_it_names(name: str, tmp_pa
         np.testing.assert_array_equal(broken.obs, np.roll(real.obs, 1, axis=0))
         np.testing.assert_array_equal(broken.next_obs, np.roll(real.next_obs, 1, axis=0))
         same -= {"obs", "next_obs"}
-    elif name == "action_one_step_off":  # the action taken a step later (actions here are step numbers)
-        np.testing.assert_array_equal(broken.action, real.action + 1)
+    elif name == "action_shuffle":  # transition i gets transition i-1's action (actions are step numbers)
+        np.testing.assert_array_equal(real.action[:, 0], positions + 1)
+        np.testing.assert_array_equal(broken.action[:, 0], np.roll(positions + 1, 1))
         same -= {"action"}
     else:  # transition i gets transition i-1's n-step reward: r_{p+1} + 0.99 r_{p+2} + 0.99^2 r_{p+3}
         earned = [p + 1 + 0.99 * (p + 2) + 0.99**2 * (p + 3) for p in positions]
@@ -157,7 +158,7 @@ def test_the_random_policy_s_finished_run_is_reused_only_by_a_partial_invocation
 
 def test_an_unknown_control_or_agent_exits_2_in_one_line(capsys) -> None:
     for kwargs, line in [
-        ({"controls": ["deaf"]}, "--controls deaf: no such control (allowed: blind, action_one_step_off"),
+        ({"controls": ["deaf"]}, "--controls deaf: no such control (allowed: blind, action_shuffle"),
         ({"agents": ["sac"]}, "--agents sac: no threshold (allowed: drqv2, shiftnorm, random)"),
     ]:
         with pytest.raises(SystemExit) as exc:

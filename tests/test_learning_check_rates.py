@@ -114,7 +114,7 @@ def test_the_check_states_its_seed_rule_per_precision_and_keeps_calibrated_recor
     ]
     # the shipped config: where it is calibrated (both learners in bf16-mixed, ShiftNorm in 32-true), a
     # new recorded failure that pushes its rule past its bound fails here; DrQ-v2 in 32-true is not
-    # calibrated (0 of 4 recorded: 50%, docs/learning-check.md)
+    # calibrated (1 of 5 recorded: 27.3%, docs/learning-check.md)
     real = load_check_config(CONF_DIR / "learn_check.yaml")
     n, k = len(real["seeds"]), real["min_passing_seeds"] or len(real["seeds"])
     for agent, precision in [("drqv2", "bf16-mixed"), ("shiftnorm", "bf16-mixed"), ("shiftnorm", "32-true")]:

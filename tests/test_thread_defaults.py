@@ -31,3 +31,16 @@ def test_wait_policy_check_runs_the_bench_with_flags_it_accepts(tmp_path: Path):
     args = parse_args(command[3:])
     assert (args.agents, args.modes, args.e2e_modes, args.batch_size) == ("drqv2", "fp32", "fp32", 64)
     assert args.skip == "env,replay" and not args.wait_policy_check  # a child never recurses
+
+
+@pytest.mark.parametrize("threads", ["1", "2"])
+def test_a_run_records_the_threads_torch_runs_on_as_omp_num_threads_sets_them(threads):
+    """env.torch_threads (runtime/environment.py) is the count the update ran with, read in a fresh
+    process as shiftnorm-train sees it: the learning check's 1- and 2-thread runs are told apart by it."""
+    probe = (
+        "import shiftnorm.train, torch; from shiftnorm.runtime.environment import describe; "
+        "print(describe()[0]['torch_threads'], torch.get_num_threads())"
+    )
+    env = {**os.environ, "OMP_NUM_THREADS": threads}
+    out = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.split() == [threads, threads]

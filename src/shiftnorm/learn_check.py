@@ -26,7 +26,7 @@ import sys
 import time
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from omegaconf import OmegaConf
 
@@ -154,29 +154,60 @@ def run_one(
     with log_path.open("w") as log_file:
         proc = subprocess.run(cmd, cwd=work, env=env, stdout=log_file, stderr=subprocess.STDOUT, check=False)
     wall = time.monotonic() - start
-    run_id, status, curve, precision = read_newest_run(work, run_name(check, name, seed))
+    run = read_newest_run(work, run_name(check, name, seed))
     print(
-        f"[learn-check] {name} seed {seed}: {status}, exit {proc.returncode}, {wall / 60:.1f} min, "
-        f"final eval return {curve[-1][1] if curve else float('nan'):.1f} (log: {log_path})",
+        f"[learn-check] {name} seed {seed}: {run.status}, exit {proc.returncode}, {wall / 60:.1f} min, "
+        f"final eval return {run.curve[-1][1] if run.curve else float('nan'):.1f} (log: {log_path})",
         flush=True,
     )
-    control_of = agent if control else None
-    return RunResult(name, seed, run_id, status, proc.returncode, wall, curve, control_of, precision)
+    return run.as_result(name, seed, agent if control else None, proc.returncode, wall)
 
 
-def read_newest_run(work: Path, run_name: str) -> tuple[str, str, list[tuple[int, float]], str]:
-    """(run id, status, evaluation curve, trainer.precision) of the newest MLflow run of this name in
-    the check's store; the precision is the one that ran (perf.cpu_mode=auto logs the mode it took)."""
+class StoredRun(NamedTuple):
+    """One run as the check's store holds it (read_newest_run)."""
+
+    run_id: str
+    status: str
+    curve: list[tuple[int, float]]  # (env frame, mean evaluation return)
+    precision: str  # trainer.precision as it ran (perf.cpu_mode=auto logs the mode it took)
+    threads: str  # env.torch_threads ("" before runs recorded it, 2026-12-22)
+    wall_s: float  # MLflow's end minus start (0 while it runs)
+
+    def as_result(
+        self, name: str, seed: int, control_of: str | None, exit_code: int = 0, wall_s: float | None = None
+    ) -> RunResult:
+        """This run judged as ``name`` on ``seed``; ``wall_s``: the command's own when it trained it now."""
+        wall = self.wall_s if wall_s is None else wall_s
+        run = (self.run_id, self.status, exit_code, wall, self.curve)
+        return RunResult(name, seed, *run, control_of, self.precision, self.threads)
+
+
+def read_newest_run(works: Path | list[Path], run_name: str) -> StoredRun:
+    """The newest MLflow run of this name in the check's store, or the newest across several work
+    folders' stores."""
     import mlflow
 
-    uri = f"sqlite:///{work.resolve()}/mlflow.db"
-    run = newest_run(uri, run_name, EXPERIMENT)
-    if run is None:
-        return "", "NOT_STARTED", [], ""
+    newest = None
+    for work in [works] if isinstance(works, Path) else works:
+        uri = f"sqlite:///{work.resolve()}/mlflow.db"
+        run = newest_run(uri, run_name, EXPERIMENT)
+        if run is not None and (newest is None or run.info.start_time > newest[1].info.start_time):
+            newest = (uri, run)
+    if newest is None:
+        return StoredRun("", "NOT_STARTED", [], "", "", 0.0)
+    uri, run = newest
     history = mlflow.MlflowClient(uri).get_metric_history(run.info.run_id, EVAL_METRIC)
     curve = sorted((int(m.step), float(m.value)) for m in history)
     precision = run.data.params.get("trainer.precision", "")
-    return run.info.run_id, run.info.status, curve, PRECISION_ALIASES.get(precision, precision)
+    wall = (run.info.end_time - run.info.start_time) / 1000 if run.info.end_time else 0.0
+    return StoredRun(
+        run.info.run_id,
+        run.info.status,
+        curve,
+        PRECISION_ALIASES.get(precision, precision),
+        run.data.tags.get("env.torch_threads", ""),
+        wall,
+    )
 
 
 def write_curve(result: RunResult, folder: Path) -> Path:
@@ -211,6 +242,15 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         action="store_true",
         help="judge the newest runs already in <work>'s MLflow store (e.g. after editing a threshold, or "
         "to judge together runs made one agent or control at a time)",
+    )
+    parser.add_argument(
+        "--also-from",
+        action="append",
+        type=Path,
+        default=[],
+        metavar="WORK",
+        help="with --no-train: also read this work folder's store (repeat for more); each run is the "
+        "newest of its name across all of them (e.g. seeds trained in separate folders)",
     )
     parser.add_argument("overrides", nargs="*", help="extra Hydra overrides for every run (deviations)")
     return parser.parse_args(argv)
@@ -255,13 +295,23 @@ def reuses_baseline(check: dict[str, Any], args: argparse.Namespace) -> bool:
     return not full and check["baseline"] not in (args.agents or [])
 
 
-def read_result(check: dict[str, Any], work: Path, name: str, seed: int) -> RunResult:
-    """The newest run of ``name`` on ``seed`` in the check's store, as a result (not trained now)."""
-    run_id, status, curve, precision = read_newest_run(work, run_name(check, name, seed))
+def read_result(check: dict[str, Any], works: list[Path], name: str, seed: int) -> RunResult:
+    """The newest run of ``name`` on ``seed`` in the check's stores, as a result (not trained now)."""
     control = check["controls"].get(name)
-    return RunResult(
-        name, seed, run_id, status, 0, 0.0, curve, control["agent"] if control else None, precision
-    )
+    run = read_newest_run(works, run_name(check, name, seed))
+    return run.as_result(name, seed, control["agent"] if control else None)
+
+
+def judged_stores(args: argparse.Namespace) -> list[Path]:
+    """The work folders whose stores --no-train reads: --work (if it has one) and every --also-from,
+    each of which must hold a check's store."""
+    if args.also_from and not args.no_train:
+        _refuse("--also-from: only with --no-train (runs train into --work alone)")
+    for folder in args.also_from:
+        store = folder / "mlflow.db"
+        if not store.is_file():
+            _refuse(f"--also-from {folder}: no MLflow store {store} (allowed: a check's --work)")
+    return [w for w in [args.work, *args.also_from] if (w / "mlflow.db").is_file()]
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -273,6 +323,7 @@ def main(argv: list[str] | None = None) -> None:
     runs = planned_runs(check, args)
     if not runs:
         _refuse("--agents and --controls name no run")
+    stores = judged_stores(args)
     trees: dict[str, Path] = {}
     if not args.no_train:
         args.work.mkdir(parents=True, exist_ok=True)
@@ -286,10 +337,9 @@ def main(argv: list[str] | None = None) -> None:
     results = []
     for name, seed in runs:
         if args.no_train:
-            result = read_result(check, args.work, name, seed) if args.work.is_dir() else None
-            result = result or RunResult(name, seed, "", "NOT_STARTED", 0, 0.0, [])
+            result = read_result(check, stores, name, seed)
         elif name == check["baseline"] and reuse_baseline:
-            result = read_result(check, args.work, name, seed)
+            result = read_result(check, [args.work], name, seed)
             if result.status != "FINISHED":
                 result = run_one(check, name, seed, args.work, args.overrides)
         else:

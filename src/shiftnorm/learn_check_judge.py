@@ -20,6 +20,7 @@ class RunResult:
     curve: list[tuple[int, float]]  # (env frame, mean evaluation return)
     control_of: str | None = None  # a control's run: the agent whose build it breaks (learn_check_controls)
     precision: str = ""  # trainer.precision as the run logged it ("": not read, or no run)
+    threads: str = ""  # torch's intra-op threads as the run logged them ("": not logged)
 
     @property
     def final_return(self) -> float | None:
@@ -131,7 +132,10 @@ def paired_differences(check: dict[str, Any], results: list[RunResult]) -> dict[
 
 
 def summary_lines(check: dict[str, Any], results: list[RunResult]) -> list[str]:
-    lines = [f"{'agent':<12}{'seed':>5}{'score':>14}{'threshold':>11}{'minutes':>9}  curve (frame: return)"]
+    lines = [
+        f"{'agent':<12}{'seed':>5}{'score':>14}{'threshold':>11}{'minutes':>9}  {'precision, threads':<20}"
+        "curve (frame: return)"
+    ]
     last = int(check.get("score_last_evals", 1))
     for r in results:
         baseline_mean = f"mean {r.mean_return:.1f}" if r.agent == check["baseline"] and r.curve else "-"
@@ -139,5 +143,8 @@ def summary_lines(check: dict[str, Any], results: list[RunResult]) -> list[str]:
         threshold = check["thresholds"].get(r.control_of or r.agent, baseline_mean)
         score = "-" if r.final_return is None else f"{r.score(last):.1f}"
         points = ", ".join(f"{f // 1000}k: {v:.0f}" for f, v in r.curve)
-        lines.append(f"{r.agent:<12}{r.seed:>5}{score:>14}{threshold!s:>11}{r.wall_s / 60:>9.1f}  {points}")
+        mode = f"{r.precision or '-'}, {r.threads or '?'}"
+        lines.append(
+            f"{r.agent:<12}{r.seed:>5}{score:>14}{threshold!s:>11}{r.wall_s / 60:>9.1f}  {mode:<20}{points}"
+        )
     return lines

@@ -1,4 +1,5 @@
-"""What produced a run: library versions, the CPU and its instruction sets, the GPU, the code.
+"""What produced a run: library versions, the CPU, its instruction sets and the threads torch ran
+on, the GPU, the code.
 
 Rounding alone can change a run's outcome (docs/learning-check.md), so every run records the
 environment of each invocation (a resumed run may continue on another machine): as MLflow tags
@@ -43,6 +44,14 @@ def cpu_description() -> dict[str, str]:
     except OSError:
         pass
     return {"cpu": model, "cpu_flags": ",".join(f for f in CPU_FLAGS if f in flags) or "none"}
+
+
+def torch_threads() -> str:
+    """The intra-op threads torch runs on (OMP_NUM_THREADS, else one per core): a thread count
+    changes the order of reductions, so a learning run's outcome can depend on it."""
+    import torch
+
+    return str(torch.get_num_threads())
 
 
 def gpu_description() -> dict[str, str]:
@@ -103,6 +112,7 @@ def describe() -> tuple[dict[str, Any], str | None]:
         **{package: _version(package) for package in PACKAGES},
         "lock_sha256": lock_hash(),
         **cpu_description(),
+        "torch_threads": torch_threads(),
         **gpu_description(),
         **code,
     }
