@@ -65,11 +65,11 @@ recorded_runs:
 # patch applied, judged against its agent's threshold; the check fails if a control reaches it (then
 # it cannot tell that broken build from a healthy one). A control whose run fails (NaN) is caught.
 # Measured (docs/learning-check.md): DrQ-v2, seed 1, fast mode (2026-12-21): blind 74.8, action one
-# step off 74.8, reward_shuffle 74.7, caught; actor_sign not run in the current modes (0.7, 0.02
-# before). ShiftNorm, seed 2, fp32 (2026-12-22): blind 74.4, reward_shuffle 74.4 (caught); action one step off scored
+# step off 74.8, reward_shuffle 74.7, caught (actor_sign before: 0.7, 0.02). ShiftNorm, seed 2, fp32 (2026-12-22): blind 74.4, reward_shuffle 74.4 (caught); action one step off scored
 # 169.9, as the healthy build (170.9, Z2): no break at this budget, so it is no control any more
-# (patch in commit 6feffc9), nor is the n-step target bootstrapped with discount 1 (164.6, run Z5;
+# (its patch is in 62d90d6, deleted in de686a4), nor is the n-step target bootstrapped with discount 1 (164.6, run Z5;
 # patch in commit a51a265). action_shuffle replaces it: 75.2 (caught, Z15).
+# actor_sign, seed 2, fp32 on an AVX2-only EPYC (2026-12-22, Z16): 37.1 (caught).
 # The controls break ShiftNorm (a DrQ-v2 subclass: the sampler and actor-loss patches reach it), on seed
 # 2: in fp32 a control is only evidence where the healthy build of its agent passes the same seed, and
 # DrQ-v2's passes 1 of 5 there (Z9), ShiftNorm's seed 2 170.9 (Z2). Before 2026-12-22 they broke DrQ-v2.
