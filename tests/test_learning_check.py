@@ -276,7 +276,7 @@ def test_a_run_logged_as_precision_32_is_judged_as_32_true(tmp_path: Path) -> No
     client = mlflow.MlflowClient(f"sqlite:///{tmp_path}/mlflow.db")
     experiment = client.create_experiment("learn-check")
     _log_run(client, experiment, "drqv2-cartpole_swingup-s1", [(0, 25.0)], "FINISHED", precision="32")
-    assert read_newest_run(tmp_path, "drqv2-cartpole_swingup-s1")[3] == "32-true"
+    assert read_newest_run([tmp_path], "drqv2-cartpole_swingup-s1")[3] == "32-true"
 
 
 def test_no_train_judges_the_newest_runs_in_the_store_and_passes_them(tmp_path: Path, capsys) -> None:

@@ -154,7 +154,7 @@ def run_one(
     with log_path.open("w") as log_file:
         proc = subprocess.run(cmd, cwd=work, env=env, stdout=log_file, stderr=subprocess.STDOUT, check=False)
     wall = time.monotonic() - start
-    run = read_newest_run(work, run_name(check, name, seed))
+    run = read_newest_run([work], run_name(check, name, seed))
     print(
         f"[learn-check] {name} seed {seed}: {run.status}, exit {proc.returncode}, {wall / 60:.1f} min, "
         f"final eval return {run.curve[-1][1] if run.curve else float('nan'):.1f} (log: {log_path})",
@@ -182,13 +182,12 @@ class StoredRun(NamedTuple):
         return RunResult(name, seed, *run, control_of, self.precision, self.threads)
 
 
-def read_newest_run(works: Path | list[Path], run_name: str) -> StoredRun:
-    """The newest MLflow run of this name in the check's store, or the newest across several work
-    folders' stores."""
+def read_newest_run(works: list[Path], run_name: str) -> StoredRun:
+    """The newest MLflow run of this name across the stores of these work folders (one: the check's)."""
     import mlflow
 
     newest = None
-    for work in [works] if isinstance(works, Path) else works:
+    for work in works:
         uri = f"sqlite:///{work.resolve()}/mlflow.db"
         run = newest_run(uri, run_name, EXPERIMENT)
         if run is not None and (newest is None or run.info.start_time > newest[1].info.start_time):
