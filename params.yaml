@@ -21,6 +21,7 @@ profile:
         batch_size: 32
       loop:
         num_seed_frames: 1000
+        update_every_steps: 10
     eval_every_frames: 1000
     num_eval_episodes: 1
     log_every_frames: 500

@@ -126,11 +126,15 @@ def test_the_gpu_recipe_trains_at_toy_size_and_the_ui_serves_its_shift(tmp_path)
         *TINY,
         *SMALL_PIXELS,
         "task=cartpole_swingup",
-        # 800 frames, evaluated at 0 and 800 only (an evaluation is a 1000-frame episode), logged every
-        # 50: 100 updates and 8 logged values of each shift metric, where 1000 frames gave 150 and 7
+        # 800 frames, no evaluation (this test reads the shift, not returns), logged every 50: 25
+        # updates (one every 8 env steps, 3 in each 50-frame window) and 8 logged values of each shift
+        # metric. The recipe's bf16 takes reference GEMMs on a CPU without native bf16: with 100 updates
+        # and evaluations at 0 and 800 (each act a bf16 forward) this test took 161 s alone on an
+        # AVX2-only EPYC (27 s for the run on AVX-512 BF16)
         "task.num_train_frames=800",
-        "eval_every_frames=800",
+        "eval_every_frames=0",
         "log_every_frames=50",
+        "agent.loop.update_every_steps=8",
         "perf.compile=false",
     ]
     seed_mlflow_store(tmp_path)

@@ -18,6 +18,9 @@ train:
       batch_size: 32
     loop:
       num_seed_frames: 1000
+      # 50 updates a run, not 250: the update's cost is not what this checks (its values are tested in
+      # tests/; 250 at 2 took ~70 s of each DrQ-v2 cell and ~160 s of each ShiftNorm cell on an AVX2-only CPU)
+      update_every_steps: 10
   eval_every_frames: 1000
   num_eval_episodes: 1
   log_every_frames: 500
