@@ -57,7 +57,7 @@ format: install
 bench: install
 	$(BIN)/shiftnorm-bench $(ARGS)
 
-# The reproduction pipeline (dvc.yaml). `make repro` runs the profile in params.yaml (smoke: ~7 min on
+# The reproduction pipeline (dvc.yaml). `make repro` runs the profile in params.yaml (smoke: ~5 min on
 # 2 CPU cores); `make params PROFILE=paper` recomposes params.yaml from conf/ for another profile.
 PROFILE ?= smoke
 params: install

@@ -13,6 +13,8 @@ profile:
       image_size: 48
       render:
         shadows: false
+        reflections: false
+        multisampling: false
     task:
       num_train_frames: 2000
     agent:

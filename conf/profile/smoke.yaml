@@ -1,4 +1,4 @@
-# The default profile: the whole pipeline (train grid + report) on a 2-core CPU in about 7 minutes (CI measures it).
+# The default profile: the whole pipeline (train grid + report) on a 2-core CPU in about 5 minutes (CI measures it: 328 s on an AVX2-only EPYC, 2026-12-22).
 # Tiny budgets and batches: it checks that everything runs end to end; its scores mean nothing.
 name: smoke
 agents: [drqv2, shiftnorm]
@@ -10,6 +10,10 @@ train:
     image_size: 48  # not 84: a third of the encoder's work (the learning check's size)
     render:
       shadows: false  # most of a frame's cost on Mesa's llvmpipe (other pixels than the paper's)
+      # and the two next costliest effects: 11.3 ms a step at 48 px with shadows off, 6.2 ms without
+      # these too (cartpole_swingup on Mesa's llvmpipe, an AVX2-only EPYC, 2026-12-22)
+      reflections: false
+      multisampling: false
   task:
     num_train_frames: 2000  # CI runs this grid; 2000 still evaluates thrice
   agent:
