@@ -15,6 +15,7 @@ import argparse
 
 import numpy as np
 import torch
+from omegaconf import DictConfig
 
 from shiftnorm.bench.update import ModeRun, make_agent
 from shiftnorm.config.compose import CONF_DIR, compose_config
@@ -22,17 +23,22 @@ from shiftnorm.data.batch import Batch
 from shiftnorm.learn_check import load_check_config
 
 
-def random_batch(batch_size: int, frame_stack: int, size: int, action_dim: int, seed: int) -> Batch:
+def random_batch(cfg: DictConfig, action_dim: int, seed: int) -> Batch:
+    """A batch of ``cfg``'s shapes; its n-step discount and progress follow ``cfg`` (replay, task)."""
+    size, batch_size, replay = cfg.env.image_size, cfg.agent.replay.batch_size, cfg.agent.replay
     g = torch.Generator().manual_seed(seed)
-    obs = torch.randint(0, 256, (batch_size, 3 * frame_stack, size, size), dtype=torch.uint8, generator=g)
+    obs = torch.randint(
+        0, 256, (batch_size, 3 * cfg.env.frame_stack, size, size), dtype=torch.uint8, generator=g
+    )
+    frames = 10**5  # past the exploration schedule's start, as in the middle of a run
     return Batch(
         obs=obs,
         action=torch.rand(batch_size, action_dim, generator=g) * 2 - 1,
         reward=torch.rand(batch_size, 1, generator=g),
-        discount=torch.full((batch_size, 1), 0.99**3),
+        discount=torch.full((batch_size, 1), replay.discount**replay.nstep),
         next_obs=torch.roll(obs, 1, 0),
-        frames=10**5,  # past the exploration schedule's start, as in the middle of a run
-        env_steps=5 * 10**4,
+        frames=frames,
+        env_steps=frames // cfg.task.action_repeat,
     )
 
 
@@ -62,17 +68,11 @@ def main() -> None:
                         *overrides,
                     ]
                 )
-                shape = (3 * cfg.env.frame_stack, size, size)
                 torch.manual_seed(0)
                 run = ModeRun(agent, "fp32", cfg)
-                run.agent = make_agent(cfg, shape, (action_dim,))
-                run.fit([random_batch(batch_size, cfg.env.frame_stack, size, action_dim, 0)])  # warm-up
-                times = run.fit(
-                    [
-                        random_batch(batch_size, cfg.env.frame_stack, size, action_dim, i)
-                        for i in range(1, args.updates + 1)
-                    ]
-                )
+                run.agent = make_agent(cfg, (3 * cfg.env.frame_stack, size, size), (action_dim,))
+                run.fit([random_batch(cfg, action_dim, 0)])  # warm-up
+                times = run.fit([random_batch(cfg, action_dim, i) for i in range(1, args.updates + 1)])
                 print(
                     f"{agent:10s} {size:3d} px  batch {batch_size:3d}: {np.median(times):.3f} s/update "
                     f"(median of {len(times)})",

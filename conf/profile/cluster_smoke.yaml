@@ -11,8 +11,7 @@ train:
     image_size: 48
     render:
       shadows: false  # most of a frame's cost on Mesa's llvmpipe
-      # and the two next costliest effects: 11.3 ms a step at 48 px with shadows off, 6.2 ms without
-      # these too (cartpole_swingup on Mesa's llvmpipe, an AVX2-only EPYC, 2026-12-22)
+      # the next two costliest effects, off as in conf/profile/smoke.yaml (its comment has the figures)
       reflections: false
       multisampling: false
   task:
