@@ -21,21 +21,12 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np
 
-from shiftnorm.envs.dmc import DMCPixels, RenderEffects
+from shiftnorm.bench.env import RENDER_SETTINGS
+from shiftnorm.envs.dmc import DMCPixels
 
 # MuJoCo's default visual option draws geom groups 0-2; a geom moved to group 3 is not drawn
 HIDDEN_GEOM_GROUP = 3
 CHANGED = 30  # summed |RGB difference| a pixel must exceed to count as the pole's
-
-
-def effects_named(name: str) -> RenderEffects:
-    if name == "full":  # the learning check's pixels until now: only shadows off
-        return RenderEffects(shadows=False)
-    if name == "cheap":  # the cheap-pixel candidates: reflections and multisampling off too
-        return RenderEffects(shadows=False, reflections=False, multisampling=False)
-    if name == "antialiased":  # cheap, but with multisampling on: no reflection, so counts compare with cheap
-        return RenderEffects(shadows=False, reflections=False)
-    raise ValueError(f"unknown effects {name!r}: expected full, cheap or antialiased")
 
 
 def pole_pixels(
@@ -43,7 +34,7 @@ def pole_pixels(
 ) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
     """Per state, the pole's angle from upright (degrees, in [-180, 180)) and how many pixels it
     changes; and six of the frames."""
-    env = DMCPixels("cartpole_swingup", seed, image_size=size, render=effects_named(effects))
+    env = DMCPixels("cartpole_swingup", seed, image_size=size, render=RENDER_SETTINGS[effects])
     physics = env.physics
     pole = physics.model.name2id("pole_1", "geom")
     group = int(physics.model.geom_group[pole])
@@ -70,19 +61,25 @@ def main() -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--sizes", default="32,48")
-    parser.add_argument("--effects", default="full,antialiased,cheap")
+    parser.add_argument(
+        "--effects",
+        default="no_shadows,no_shadows_reflections,no_shadows_reflections_msaa",
+        help=f"render settings (shiftnorm.bench.env): {', '.join(RENDER_SETTINGS)}",
+    )
     parser.add_argument("--states", type=int, default=360)
     parser.add_argument("--seed", type=int, default=2)
     parser.add_argument("--picture", default=None, help="write the frames, one row per setting, to this PNG")
     args = parser.parse_args()
     rows = []
-    print("size  effects      pole pixels: mean  fewest   within 15 deg of upright: mean  fewest")
+    print(
+        "size  effects                      pole pixels: mean  fewest   within 15 deg of upright: mean fewest"
+    )
     for size in (int(s) for s in args.sizes.split(",")):
         for effects in args.effects.split(","):
             angles, counts, frames = pole_pixels(size, effects, args.states, args.seed)
             upright = counts[np.abs(angles) <= 15.0]
             print(
-                f"{size:4d}  {effects:11s}  {counts.mean():17.1f}  {counts.min():6d}"
+                f"{size:4d}  {effects:27s}  {counts.mean():17.1f}  {counts.min():6d}"
                 f"   {upright.mean():30.1f}  {upright.min():6d}"
             )
             rows.append((size, np.concatenate(frames, axis=1)))
