@@ -31,6 +31,13 @@ min_ratio_over_random: 2.5
 # where every run sits early on, docs/learning-check.md), "best" = the best of 41 constant
 # actions (~175 at +-0.4 on cartpole_swingup; no 25-minute CPU budget measured so far clears it on two seeds)
 beat_constant_actions: saturated
+# the order test (shiftnorm.learn_check_order): a run that reaches its threshold passes only if its
+# closed-loop return beats its own actions replayed in a random order by at least this much (null:
+# no test). A constant action gains 0 by construction, so this is what a threshold below the best
+# constant action cannot say on its own: the return comes from acting on the pixels. 30, from the
+# first 4 measured runs (2026-12-23, docs/learning-check.md "Do the passing policies act on their
+# pixels?"): the learned gained 61.9-87.8 (H2 66.3, H5 87.8, H6 63.1, H7 61.9), the push 0.0 (H4)
+min_gain_over_shuffled_order: 30
 # a run's score: the mean of its last score_last_evals evaluations, not the last one alone (one
 # evaluation is a 3-episode mean: the random policy's ranged 17-122 in one run). With 2 the recorded
 # runs judge as with 1: healthy 172.1-192.6 pass, the broken 1.4 and 37.0 and the stuck 75.0 fail

@@ -162,6 +162,36 @@ def test_shiftnorm_eval_by_training_run_id_uses_the_final_weights(video_runs, mo
     assert f"return {expected:.1f} +- 0.0 over 1 episodes (weights of frame 1000" in out
 
 
+@pytest.mark.system
+def test_the_learning_checks_order_test_acts_as_shiftnorm_eval(video_runs):
+    """The check finds a run's final.ckpt in its work folder and tests it on the seed's evaluation
+    episodes: its closed-loop return is the final weights' return acting by hand (as shiftnorm-eval
+    acts, the test above); a run below its threshold is not tested (it fails on its score)."""
+    from shiftnorm.config.compose import CONF_DIR
+    from shiftnorm.learn_check import load_check_config
+    from shiftnorm.learn_check_judge import RunResult
+    from shiftnorm.learn_check_order import final_checkpoint, with_order_test
+    from shiftnorm.train import EVAL_SEED_OFFSET, make_env
+
+    cfg, (launch, outcome, _), _ = video_runs
+    assert final_checkpoint([launch.parent / "elsewhere", launch], outcome.run_id) == _final_ckpt(
+        launch, outcome.run_id
+    )
+    assert final_checkpoint([launch], "no-such-run") is None
+    env = make_env(cfg, cfg.seed + EVAL_SEED_OFFSET)
+    with torch.no_grad():
+        expected = run_episodes(env, outcome.agent.to("cpu").eval().act, 1, 1000 // 2).returns[0]
+    check = {**load_check_config(CONF_DIR / "learn_check.yaml"), "thresholds": {"drqv2": 5.0}}
+    run = RunResult("drqv2", 1, outcome.run_id, "FINISHED", 0, 1.0, [(0, 9.0), (1000, 9.0)])
+    tested = with_order_test(check, run, [launch], episodes=1)
+    assert tested.closed_loop_return == pytest.approx(expected, abs=1e-9)
+    assert tested.shuffled_return is not None and tested.order_gain == pytest.approx(
+        expected - tested.shuffled_return
+    )
+    below = RunResult("drqv2", 1, outcome.run_id, "FINISHED", 0, 1.0, [(0, 1.0), (1000, 1.0)])
+    assert with_order_test(check, below, [launch], episodes=1).closed_loop_return is None
+
+
 def _bad(argv: list[str], cwd: Path, capsys) -> str:
     with pytest.raises(SystemExit) as exit_info:
         eval_main(argv)

@@ -30,7 +30,9 @@ from shiftnorm.learn_check import (
 from shiftnorm.learn_check_baselines import best_constant_action_return, saturated_push_return
 from tests.conftest import CHEAP_PIXELS, seed_mlflow_store
 
-CHECK = load_check_config(CONF_DIR / "learn_check.yaml")
+# the shipped rules without the order test (it needs each run's final.ckpt, and the recorded runs
+# predate it): tests/test_learning_check_order.py and test_eval_videos.py test it
+CHECK = {**load_check_config(CONF_DIR / "learn_check.yaml"), "min_gain_over_shuffled_order": None}
 ROOT = Path(__file__).resolve().parents[1]
 
 

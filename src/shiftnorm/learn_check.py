@@ -8,7 +8,9 @@ written as a CSV. A run scores the mean of its last ``score_last_evals`` evaluat
 passes when every run finished, at least ``min_passing_seeds`` (null: all) of each agent's runs reach
 its threshold, every threshold is at least ``min_ratio_over_random`` times the random policy's mean
 evaluation return on that seed and above the return of the constant actions named by
-``beat_constant_actions``, and no control reaches its agent's threshold (``shiftnorm.learn_check_judge``).
+``beat_constant_actions``, every run that reaches its threshold passes the order test (its final
+weights beat their own actions replayed in a random order, ``shiftnorm.learn_check_order``), and no
+control reaches its agent's threshold (``shiftnorm.learn_check_judge``).
 Exit 0 on pass, 1 on fail, 2 on bad arguments.
 
 DrQ-v2 took ~25 minutes a run on 2 CPU cores (bf16 on a CPU with native bf16), ShiftNorm ~16 at
@@ -34,12 +36,12 @@ from shiftnorm.config.compose import CONF_DIR, compose_config
 from shiftnorm.learn_check_baselines import best_constant_action_return, saturated_push_return
 from shiftnorm.learn_check_controls import build_control_tree, check_controls, control_env, control_run_name
 from shiftnorm.learn_check_judge import RunResult, judge, paired_differences, summary_lines
-from shiftnorm.learn_check_rates import seed_rule_lines
+from shiftnorm.learn_check_order import with_order_test
+from shiftnorm.learn_check_rates import check_recorded_runs, seed_rule_lines
 from shiftnorm.runtime.tracking import git_commit, newest_run
 
 EVAL_METRIC = "eval/episode_reward"
 EXPERIMENT = "learn-check"  # the MLflow experiment of the check's runs, in <work>/mlflow.db
-RECORD_PRECISIONS = ("32-true", "bf16-mixed", "16-mixed")  # trainer.precision as a run logs it
 PRECISION_ALIASES = {"32": "32-true"}  # the config accepts both spellings of fp32 (config/keys.py)
 
 
@@ -63,7 +65,13 @@ def load_check_config(path: Path) -> dict[str, Any]:
             f"{path}: min_passing_seeds={k!r} (allowed: null for every seed, or 1 to {len(cfg['seeds'])}, "
             "the number of seeds)"
         )
-    _check_recorded_runs(cfg, path)
+    gain = cfg.setdefault("min_gain_over_shuffled_order", None)
+    if gain is not None and (isinstance(gain, bool) or not isinstance(gain, (int, float)) or gain < 0):
+        raise ValueError(
+            f"{path}: min_gain_over_shuffled_order={gain!r} "
+            "(allowed: null for no order test, or a number >= 0)"
+        )
+    check_recorded_runs(cfg, path)
     missing = [a for a in cfg["agents"] if a not in cfg["thresholds"]]
     if missing:
         raise ValueError(f"{path}: thresholds has no value for {', '.join(missing)}")
@@ -74,34 +82,6 @@ def load_check_config(path: Path) -> dict[str, Any]:
         allowed = ", ".join(cfg["thresholds"])
         raise ValueError(f"{path}: agent_overrides names {', '.join(unknown)} (allowed: {allowed})")
     return cfg
-
-
-def _check_recorded_runs(cfg: dict[str, Any], path: Path) -> None:
-    """``recorded_runs``: per agent and trainer.precision, how many of the healthy runs recorded at
-    this budget passed."""
-    rate = cfg.setdefault("max_healthy_failure_rate", 0.05)
-    if not (isinstance(rate, (int, float)) and 0 < rate < 1):
-        raise ValueError(f"{path}: max_healthy_failure_rate={rate!r} (allowed: a number between 0 and 1)")
-    agents = sorted(p.stem for p in (CONF_DIR / "agent").glob("*.yaml"))
-    for agent, by_precision in cfg.setdefault("recorded_runs", {}).items():
-        if agent not in agents:
-            raise ValueError(
-                f"{path}: recorded_runs names {agent!r} (allowed: the agent configs, {', '.join(agents)})"
-            )
-        if not isinstance(by_precision, dict) or not by_precision:
-            raise ValueError(
-                f"{path}: recorded_runs.{agent}={by_precision!r} (allowed: a trainer.precision for each "
-                f"record, {', '.join(RECORD_PRECISIONS)}: {{passed: P, runs: R}})"
-            )
-        for precision, record in by_precision.items():
-            where = f"recorded_runs.{agent}.{precision}"
-            if precision not in RECORD_PRECISIONS:
-                raise ValueError(
-                    f"{path}: {where}: not a trainer.precision (allowed: {', '.join(RECORD_PRECISIONS)})"
-                )
-            passed, runs = (record or {}).get("passed"), (record or {}).get("runs")
-            if not (isinstance(passed, int) and isinstance(runs, int) and 0 <= passed <= runs):
-                raise ValueError(f"{path}: {where}={record!r} (allowed: {{passed: P, runs: R}}, 0 <= P <= R)")
 
 
 def train_command(
@@ -345,20 +325,23 @@ def main(argv: list[str] | None = None) -> None:
             result = run_one(check, name, seed, args.work, args.overrides, trees.get(name))
         write_curve(result, curves)
         results.append(result)
-    conclude(check, results, sorted({seed for _, seed in runs}), args.work, curves, args.overrides)
+    works = [args.work, *args.also_from] if args.no_train else [args.work]
+    conclude(check, results, sorted({seed for _, seed in runs}), works, curves, args.overrides)
 
 
 def conclude(
     check: dict[str, Any],
     results: list[RunResult],
     seeds: list[int],
-    work: Path,
+    works: list[Path],
     curves: Path,
     overrides: list[str],
 ) -> None:
-    """Judge the runs against the thresholds, the random policy and the constant actions; print, write
-    <work>/learn-check.json and exit 1 on a failure."""
+    """Judge the runs against the thresholds, the random policy, the constant actions and the order
+    test; print, write <works[0]>/learn-check.json and exit 1 on a failure."""
+    work = works[0]
     episodes = int(compose_config([f"preset={check['preset']}", *overrides]).num_eval_episodes)
+    results = [with_order_test(check, r, works, episodes) for r in results]
     constant_best = {seed: best_constant_action_return(check["task"], seed, episodes) for seed in seeds}
     saturated = {seed: saturated_push_return(check["task"], seed, episodes) for seed in seeds}
     must_beat = saturated if check["beat_constant_actions"] == "saturated" else constant_best
@@ -391,7 +374,11 @@ def conclude(
         "min_passing_seeds": check.get("min_passing_seeds"),
         "seed_rule": rules,
         "paired_differences": paired,
-        "runs": [{**asdict(r), "score": r.score(int(check.get("score_last_evals", 1)))} for r in results],
+        "min_gain_over_shuffled_order": check.get("min_gain_over_shuffled_order"),
+        "runs": [
+            {**asdict(r), "score": r.score(int(check.get("score_last_evals", 1))), "order_gain": r.order_gain}
+            for r in results
+        ],
     }
     (work / "learn-check.json").write_text(json.dumps(report, indent=2))
     print("\n".join(lines))

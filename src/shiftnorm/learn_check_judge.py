@@ -21,6 +21,15 @@ class RunResult:
     control_of: str | None = None  # a control's run: the agent whose build it breaks (learn_check_controls)
     precision: str = ""  # trainer.precision as the run logged it ("": not read, or no run)
     threads: str = ""  # torch's intra-op threads as the run logged them ("": not logged)
+    # the order test of its final weights (shiftnorm.learn_check_order; None: not run)
+    closed_loop_return: float | None = None
+    shuffled_return: float | None = None
+
+    @property
+    def order_gain(self) -> float | None:
+        if self.closed_loop_return is None or self.shuffled_return is None:
+            return None
+        return self.closed_loop_return - self.shuffled_return
 
     @property
     def final_return(self) -> float | None:
@@ -63,24 +72,15 @@ def judge(check: dict[str, Any], results: list[RunResult], constant: dict[int, f
         if r.agent == check["baseline"]:
             continue
         threshold = float(check["thresholds"][r.agent])
-        base = random_mean.get(r.seed)
-        if base is not None and threshold < ratio * max(base, 0.0):
-            failures.append(
-                f"{r.agent}: threshold {threshold:g} is below {ratio:g}x the random policy's mean "
-                f"eval return {base:.1f} on seed {r.seed}; the check cannot tell learning from chance"
-            )
-        blind = constant.get(r.seed)
-        if blind is not None and threshold <= blind:
-            failures.append(
-                f"{r.agent}: threshold {threshold:g} is not above {blind:.1f}, what a constant action "
-                f"scores on seed {r.seed}; reaching it does not show a policy that looks at the pixels"
-            )
+        failures += _threshold_failures(r, threshold, ratio, random_mean.get(r.seed), constant.get(r.seed))
         judged[r.agent] = judged.get(r.agent, 0) + 1
         score = r.score(last)
         if score < threshold:
             below.setdefault(r.agent, []).append(
                 f"{r.agent} seed {r.seed}: {scored} {score:.1f} < threshold {threshold:g}"
             )
+        elif (order_line := _order_failure(check, r)) is not None:
+            below.setdefault(r.agent, []).append(order_line)
     k = check.get("min_passing_seeds")
     for agent, n in judged.items():
         need = n if k is None else min(int(k), n)
@@ -91,6 +91,24 @@ def judge(check: dict[str, Any], results: list[RunResult], constant: dict[int, f
                 failures.append(
                     f"{agent}: {reached} of {n} seeds reached its threshold; at least {need} must"
                 )
+    return failures
+
+
+def _threshold_failures(
+    r: RunResult, threshold: float, ratio: float, random_mean: float | None, constant: float | None
+) -> list[str]:
+    """What is wrong with the threshold itself on ``r``'s seed: reachable by chance or without pixels."""
+    failures = []
+    if random_mean is not None and threshold < ratio * max(random_mean, 0.0):
+        failures.append(
+            f"{r.agent}: threshold {threshold:g} is below {ratio:g}x the random policy's mean "
+            f"eval return {random_mean:.1f} on seed {r.seed}; the check cannot tell learning from chance"
+        )
+    if constant is not None and threshold <= constant:
+        failures.append(
+            f"{r.agent}: threshold {threshold:g} is not above {constant:.1f}, what a constant action "
+            f"scores on seed {r.seed}; reaching it does not show a policy that looks at the pixels"
+        )
     return failures
 
 
@@ -105,10 +123,30 @@ def _judge_control(check: dict[str, Any], r: RunResult, last: int, scored: str) 
     score = r.score(last)
     if score < threshold:
         return []
+    if r.order_gain is not None and _order_failure(check, r) is not None:
+        return []  # it reached the threshold, but not by acting on its pixels
     return [
         f"control {r.agent} seed {r.seed}: {scored} {score:.1f} >= {r.control_of}'s threshold {threshold:g}; "
         "the check cannot tell this broken build from a healthy one"
     ]
+
+
+def _order_failure(check: dict[str, Any], r: RunResult) -> str | None:
+    """Why a run that reached its threshold still fails the order test (None: it passes, or the
+    check has none): its closed-loop return must beat its own actions in a random order by
+    ``min_gain_over_shuffled_order`` (shiftnorm.learn_check_order)."""
+    need = check.get("min_gain_over_shuffled_order")
+    if need is None:
+        return None
+    if r.order_gain is None:
+        return f"{r.agent} seed {r.seed}: no order test (no final.ckpt of run {r.run_id or '-'} found)"
+    if r.order_gain >= float(need):
+        return None
+    return (
+        f"{r.agent} seed {r.seed}: its own actions in a random order score {r.shuffled_return:.1f}, "
+        f"{r.order_gain:.1f} below its closed loop's {r.closed_loop_return:.1f} (at least {need:g} "
+        "needed): not shown to act on its pixels"
+    )
 
 
 def paired_differences(check: dict[str, Any], results: list[RunResult]) -> dict[str, dict[int, float]]:
@@ -134,7 +172,7 @@ def paired_differences(check: dict[str, Any], results: list[RunResult]) -> dict[
 def summary_lines(check: dict[str, Any], results: list[RunResult]) -> list[str]:
     lines = [
         f"{'agent':<12}{'seed':>5}{'score':>14}{'threshold':>11}{'minutes':>9}  {'precision, threads':<20}"
-        "curve (frame: return)"
+        f"{'order gain':<12}curve (frame: return)"
     ]
     last = int(check.get("score_last_evals", 1))
     for r in results:
@@ -144,7 +182,9 @@ def summary_lines(check: dict[str, Any], results: list[RunResult]) -> list[str]:
         score = "-" if r.final_return is None else f"{r.score(last):.1f}"
         points = ", ".join(f"{f // 1000}k: {v:.0f}" for f, v in r.curve)
         mode = f"{r.precision or '-'}, {r.threads or '?'}"
+        gain = "-" if r.order_gain is None else f"{r.order_gain:+.1f}"  # shiftnorm.learn_check_order
         lines.append(
-            f"{r.agent:<12}{r.seed:>5}{score:>14}{threshold!s:>11}{r.wall_s / 60:>9.1f}  {mode:<20}{points}"
+            f"{r.agent:<12}{r.seed:>5}{score:>14}{threshold!s:>11}{r.wall_s / 60:>9.1f}  {mode:<20}"
+            f"{gain:<12}{points}"
         )
     return lines

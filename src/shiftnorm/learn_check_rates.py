@@ -11,6 +11,10 @@ estimate, keeps three passes of three from reading as "never fails".
 from __future__ import annotations
 
 from math import comb, exp, lgamma
+from pathlib import Path
+from typing import Any
+
+RECORD_PRECISIONS = ("32-true", "bf16-mixed", "16-mixed")  # trainer.precision as a run logs it
 
 
 def _log_beta(a: float, b: float) -> float:
@@ -72,3 +76,34 @@ def seed_rule_lines(check: dict, precisions: dict[str, set[str]] | None = None) 
                 f"{runs} recorded healthy runs in {precision} passed; {strictest}){tail}"
             )
     return lines
+
+
+def check_recorded_runs(cfg: dict[str, Any], path: Path) -> None:
+    """The check config's ``recorded_runs`` (and ``max_healthy_failure_rate``): per agent and
+    trainer.precision, how many of the healthy runs recorded at this budget passed; ValueError names
+    the bad key."""
+    from shiftnorm.config.compose import CONF_DIR
+
+    rate = cfg.setdefault("max_healthy_failure_rate", 0.05)
+    if not (isinstance(rate, (int, float)) and 0 < rate < 1):
+        raise ValueError(f"{path}: max_healthy_failure_rate={rate!r} (allowed: a number between 0 and 1)")
+    agents = sorted(p.stem for p in (CONF_DIR / "agent").glob("*.yaml"))
+    for agent, by_precision in cfg.setdefault("recorded_runs", {}).items():
+        if agent not in agents:
+            raise ValueError(
+                f"{path}: recorded_runs names {agent!r} (allowed: the agent configs, {', '.join(agents)})"
+            )
+        if not isinstance(by_precision, dict) or not by_precision:
+            raise ValueError(
+                f"{path}: recorded_runs.{agent}={by_precision!r} (allowed: a trainer.precision for each "
+                f"record, {', '.join(RECORD_PRECISIONS)}: {{passed: P, runs: R}})"
+            )
+        for precision, record in by_precision.items():
+            where = f"recorded_runs.{agent}.{precision}"
+            if precision not in RECORD_PRECISIONS:
+                raise ValueError(
+                    f"{path}: {where}: not a trainer.precision (allowed: {', '.join(RECORD_PRECISIONS)})"
+                )
+            passed, runs = (record or {}).get("passed"), (record or {}).get("runs")
+            if not (isinstance(passed, int) and isinstance(runs, int) and 0 <= passed <= runs):
+                raise ValueError(f"{path}: {where}={record!r} (allowed: {{passed: P, runs: R}}, 0 <= P <= R)")
