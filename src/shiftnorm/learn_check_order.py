@@ -123,5 +123,9 @@ def with_order_test(check: dict[str, Any], r: RunResult, works: list[Path], epis
     if r.status != "FINISHED" or score is None or score < float(check["thresholds"][agent]) or path is None:
         return r
     test = checkpoint_order_test(path, episodes)
-    print(f"[learn-check] {r.agent} seed {r.seed}: order test {test} (gain {test.gain:+.1f})", flush=True)
+    print(
+        f"[learn-check] {r.agent} seed {r.seed}: order test: closed loop {test.closed_loop:.1f}, own actions "
+        f"shuffled {test.shuffled:.1f}, gain {test.gain:+.1f} ({path})",
+        flush=True,
+    )
     return replace(r, closed_loop_return=test.closed_loop, shuffled_return=test.shuffled)
