@@ -36,7 +36,8 @@ beat_constant_actions: saturated
 # no test). A constant action gains 0 by construction, so this is what a threshold below the best
 # constant action cannot say on its own: the return comes from acting on the pixels. 30, from the
 # first 4 measured runs (2026-12-23, docs/learning-check.md "Do the passing policies act on their
-# pixels?"): the learned gained 61.9-87.8 (H2 66.3, H5 87.8, H6 63.1, H7 61.9), the push 0.0 (H4)
+# pixels?"): the learned gained 61.9-87.8 (H2 66.3, H5 87.8, H6 63.1, H7 61.9), the push 0.0 (H4);
+# K2, the first run of the command with it, 93.1
 min_gain_over_shuffled_order: 30
 # a run's score: the mean of its last score_last_evals evaluations, not the last one alone (one
 # evaluation is a 3-episode mean: the random policy's ranged 17-122 in one run). With 2 the recorded
