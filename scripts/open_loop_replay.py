@@ -1,6 +1,6 @@
 """Does a trained policy's return come from its pixels? Its evaluation, closed loop and replayed open loop.
 
-    python scripts/open_loop_replay.py CKPT [CKPT ...] [--episodes 10] [--seed S]
+    python scripts/open_loop_replay.py CKPT [CKPT ...] [--episodes 10]
 
 CKPT is a training run's checkpoint folder or .ckpt (the learning check keeps each run's
 ``final.ckpt`` under <work>/checkpoints/<run name>/<run id>/). For each checkpoint this runs the
@@ -36,27 +36,18 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np
 import torch
 
-from shiftnorm.evaluate import EvalConfig, build_agent, checkpoint_file, load
-from shiftnorm.learn_check_order import recorded_episodes, replay, shuffled_order
-from shiftnorm.train import EVAL_SEED_OFFSET, make_env
+from shiftnorm.evaluate import EvalConfig, checkpoint_file
+from shiftnorm.learn_check_order import checkpoint_episodes, replay, shuffled_order
 
 
-def measure(path: Path, episodes: int, seed: int | None) -> dict:
-    loaded = load(checkpoint_file(EvalConfig(checkpoint=str(path)), "", path.parent), EvalConfig())
-    cfg = loaded.cfg
-    seed = cfg.seed if seed is None else seed
-    env = make_env(cfg, seed + EVAL_SEED_OFFSET)
-    agent = build_agent(loaded, env, make_env(loaded.trained_cfg, seed))
-    with torch.no_grad():
-        env_step = loaded.frames // cfg.task.action_repeat
-        closed, sequences = recorded_episodes(env, agent.act, episodes, env_step)
-    own = replay(make_env(cfg, seed + EVAL_SEED_OFFSET), sequences)
-    others = replay(make_env(cfg, seed + EVAL_SEED_OFFSET), sequences[1:] + sequences[:1])
-    shuffled = replay(make_env(cfg, seed + EVAL_SEED_OFFSET), shuffled_order(sequences))
+def measure(path: Path, episodes: int) -> dict:
+    closed, sequences, fresh_env = checkpoint_episodes(
+        checkpoint_file(EvalConfig(checkpoint=str(path)), "", path), episodes
+    )
+    own = replay(fresh_env(), sequences)
+    others = replay(fresh_env(), sequences[1:] + sequences[:1])
+    shuffled = replay(fresh_env(), shuffled_order(sequences))
     return {
-        "agent": cfg.agent.name,
-        "seed": seed,
-        "frames": loaded.frames,
         "closed_loop": float(np.mean(closed)),
         "own_replayed": float(np.mean(own)),
         "max_replay_error": float(np.max(np.abs(np.array(own) - np.array(closed)))),
@@ -73,18 +64,17 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("checkpoints", nargs="+", type=Path)
     parser.add_argument("--episodes", type=int, default=10)
-    parser.add_argument("--seed", type=int, help="the eval env's seed (default: the training seed)")
     args = parser.parse_args()
     torch.set_num_threads(int(os.environ.get("TORCH_THREADS", "1")))
     print(
-        "| checkpoint | agent | seed | frames | closed loop | own actions replayed (max error) "
+        "| checkpoint | closed loop | own actions replayed (max error) "
         "| next episode's actions | own actions shuffled | mean action | mean abs action |"
     )
-    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print("|---|---:|---:|---:|---:|---:|---:|")
     for path in args.checkpoints:
-        m = measure(path, args.episodes, args.seed)
+        m = measure(path, args.episodes)
         print(
-            f"| {path} | {m['agent']} | {m['seed']} | {m['frames']} | {m['closed_loop']:.1f} "
+            f"| {path} | {m['closed_loop']:.1f} "
             f"| {m['own_replayed']:.1f} ({m['max_replay_error']:.1e}) | {m['other_episode']:.1f} "
             f"| {m['shuffled']:.1f} | {m['mean_action']:+.2f} | {m['mean_abs_action']:.2f} |",
             flush=True,

@@ -81,9 +81,12 @@ def order_test(make_env: Callable[[], DMCPixels], policy: Policy, episodes: int,
     return OrderTest(float(np.mean(closed)), float(np.mean(shuffled)))
 
 
-def checkpoint_order_test(path: Path, episodes: int) -> OrderTest:
-    """The test of a training run's checkpoint on the eval env of its training seed (as
-    ``shiftnorm-eval checkpoint=<path>`` acts)."""
+def checkpoint_episodes(
+    path: Path, episodes: int
+) -> tuple[list[float], list[list[np.ndarray]], Callable[[], DMCPixels]]:
+    """A training run's checkpoint on the eval env of its training seed, acting as
+    ``shiftnorm-eval checkpoint=<path>`` acts: the returns and actions of ``episodes`` episodes, and a
+    factory of fresh envs whose episodes start where those did."""
     import torch
 
     from shiftnorm.evaluate import EvalConfig, build_agent, load
@@ -91,14 +94,24 @@ def checkpoint_order_test(path: Path, episodes: int) -> OrderTest:
 
     loaded = load(path, EvalConfig(checkpoint=str(path)))
     cfg = loaded.cfg
-    agent = build_agent(loaded, make_env(cfg, cfg.seed + EVAL_SEED_OFFSET), make_env(cfg, cfg.seed))
+
+    def fresh_env() -> DMCPixels:
+        return make_env(cfg, cfg.seed + EVAL_SEED_OFFSET)
+
+    env = fresh_env()
+    agent = build_agent(loaded, env, make_env(cfg, cfg.seed))
     with torch.no_grad():
-        return order_test(
-            lambda: make_env(cfg, cfg.seed + EVAL_SEED_OFFSET),
-            agent.act,
-            episodes,
-            loaded.frames // cfg.task.action_repeat,
+        returns, sequences = recorded_episodes(
+            env, agent.act, episodes, loaded.frames // cfg.task.action_repeat
         )
+    return returns, sequences, fresh_env
+
+
+def checkpoint_order_test(path: Path, episodes: int) -> OrderTest:
+    """The order test of a training run's checkpoint (``checkpoint_episodes``)."""
+    closed, sequences, fresh_env = checkpoint_episodes(path, episodes)
+    shuffled = replay(fresh_env(), shuffled_order(sequences))
+    return OrderTest(float(np.mean(closed)), float(np.mean(shuffled)))
 
 
 def final_checkpoint(works: list[Path], run_id: str) -> Path | None:
