@@ -4,11 +4,16 @@
 # seeds each, with margin); never tune them to one seed.
 preset: learn_check
 task: cartpole_swingup
-# Each agent's own budget (appended after learner_overrides): ShiftNorm's update costs ~3x DrQ-v2's
-# here, so it trains 20k frames (~16 min a run, eager) where DrQ-v2 trains the preset's 60k (~25 min)
+# Each agent's own budget (appended after learner_overrides; docs/learning-check.md "The budget since
+# 2026-12-24"), so the two are NOT compared at one budget: ShiftNorm's update costs ~3x DrQ-v2's here,
+# so it trains 30k frames (19-33 min a run; at 20k it passed 1 of 5 seeds) where DrQ-v2 trains the
+# preset's 60k (17-27 min); DrQ-v2's exploration noise anneals over 10k env steps (Table 3:
+# linear(1.0, 0.1, 100000), kept by ShiftNorm), without which it sat at the push in fp32 (runs
+# Z1-Z7, G1); annealed so ShiftNorm stayed at the push (G4 at 32 px, I1 at 48 px)
 agents: [drqv2, shiftnorm]
 agent_overrides:
-  shiftnorm: [task.num_train_frames=20000]
+  drqv2: [task.stddev_schedule.duration_steps=10000]
+  shiftnorm: [task.num_train_frames=30000]
 # five seeds, of which min_passing_seeds must pass (the k of n, chosen from recorded_runs below)
 seeds: [1, 2, 3, 4, 5]
 baseline: random  # the uniform random policy, same task, seeds and evaluation
@@ -18,11 +23,12 @@ learner_overrides: [agent.model.num_expl_steps=1000, agent.model.hidden_dim=256]
 # pass: every learner run's final eval return >= thresholds[agent], and each threshold is at least
 # min_ratio_over_random x the random policy's mean eval return on that seed (the mean of all its
 # evaluations), and above the constant actions named by beat_constant_actions
-# drqv2 150, from run K/J (docs/learning-check.md): final returns 196.6 (seed 1) and 172.6 (seed 2);
-# random policy mean eval returns 52.0 and 58.5 (its 3-episode evals ranged 11-122); the saturated push 75;
-# the actor-sign-flipped update 0.7
-# shiftnorm 150, from run N (docs/learning-check.md): final returns 191.6 (seed 1) and 185.4 (seed 2)
-# at 20k frames; the actor-sign-flipped update (run O, seed 1) 0.02
+# Both 150, set on 2026-12-17 at the budget before (DrQ-v2 runs K/J 196.6, 172.6; ShiftNorm N 191.6,
+# 185.4) and kept: at this budget (fp32, AVX2-only EPYC) the passing scores are DrQ-v2 168.9-202.7
+# (H5, H6, K2) and ShiftNorm 157.2-170.1 (N2, M4, M5); the failing ones 74.6-74.9 (M1, L1: stuck
+# at the push) and 129.1 (P1: at the push to 50k frames, 182.8 at 60k);
+# the random policy's mean 30.0-50.5 on seeds 1-5; the saturated push 74.9-75.3; the best constant
+# action 173.9-175.3, above 150: the order test below says what the threshold cannot
 thresholds:
   drqv2: 150
   shiftnorm: 150
@@ -37,50 +43,49 @@ beat_constant_actions: saturated
 # constant action cannot say on its own: the return comes from acting on the pixels. 30, from the
 # first 4 measured runs (2026-12-23, docs/learning-check.md "Do the passing policies act on their
 # pixels?"): the learned gained 61.9-87.8 (H2 66.3, H5 87.8, H6 63.1, H7 61.9), the push 0.0 (H4);
-# K2, the first run of the command with it, 93.1
+# the command's own since: K2 93.1, N2 63.1, M4 59.8, M5 79.3
 min_gain_over_shuffled_order: 30
 # a run's score: the mean of its last score_last_evals evaluations, not the last one alone (one
-# evaluation is a 3-episode mean: the random policy's ranged 17-122 in one run). With 2 the recorded
-# runs judge as with 1: healthy 172.1-192.6 pass, the broken 1.4 and 37.0 and the stuck 75.0 fail
+# evaluation is a 3-episode mean: the random policy's ranged 17-122 in one run). With 2, DrQ-v2's
+# seed 3 (H6: 214.0 then 123.8) passes, which its last evaluation alone would fail
 # (tests/test_learning_check.py judges docs/learning-check/'s curves)
 score_last_evals: 2
 # an agent passes when at least this many of its seeds reach its threshold (null: every seed). The
 # outcomes are bimodal (a seed, with its rounding, learns or sits at the saturated push), so k is
 # chosen from recorded_runs: the strictest k of the 5 seeds whose estimated rate of failing a
 # healthy build (shiftnorm.learn_check_rates: beta-binomial from the record) is at most
-# max_healthy_failure_rate. The command states the rate for the precision its runs used. In
-# bf16-mixed one k for both allows k = 1 only (DrQ-v2 3 of 3: 0.8%, k = 2: 4.0%; ShiftNorm 3 of
-# 4: 2.4%, k = 2: 10.3%); in 32-true ShiftNorm's 4 of 6 allows k = 1 (2.7%; k = 2: 12.1%) and
-# DrQ-v2's 1 of 5 no k (27.3% at k = 1), so in fp32 the check is not calibrated for DrQ-v2
-# (docs/learning-check.md). The old rule, every one of 2 seeds, failed a healthy build an estimated
-# 52% (DrQ-v2) and 64% (ShiftNorm), precisions pooled.
+# max_healthy_failure_rate. The command states the rate for the precision its runs used. In 32-true
+# one k for both allows k = 1 only: ShiftNorm 3 of 5, 4.5% (k = 2: 17.5%); DrQ-v2 3 of 4, 2.4%
+# (k = 2: 10.3%).
+# No bf16 run is recorded at this budget, so in bf16 the command says the rate is unknown.
 min_passing_seeds: 1
 max_healthy_failure_rate: 0.05
-# the healthy runs recorded at this budget and their verdicts at the thresholds above (score = mean of
-# the last 2 evaluations; docs/learning-check.md), per trainer.precision as the run logged it: a
-# seed's outcome depends on its rounding (fp32 and bf16 differ on the same CPU, and so do 1 and 2
-# threads: Z8 and Z11, docs/learning-check.md). Each seed with
-# its rounding is one draw; P2 repeats N's rounding bitwise and U, R read the shift otherwise, so
-# they are not counted.
+# the healthy runs recorded at this budget (2026-12-24: 48 px, batch 32, cheap pixels, ShiftNorm 30k
+# frames, DrQ-v2's noise annealed over 10k steps) and their verdicts at the thresholds above (score =
+# the mean of the last 2 evaluations; docs/learning-check.md), per trainer.precision as the run logged
+# it: a seed's outcome depends on its rounding (fp32 and bf16 differ on the same CPU, and so do 1 and
+# 2 threads: Z8 and Z11). All on the AVX2-only EPYC, 2 threads. The budget before (batch 64, 20k
+# frames for ShiftNorm, Table 3's noise for DrQ-v2) recorded DrQ-v2 bf16 3 of 3, fp32 1 of 5 and
+# ShiftNorm bf16 3 of 4, fp32 4 of 6; those runs are not counted here.
 recorded_runs:
   drqv2:
-    bf16-mixed: {passed: 3, runs: 3}  # K seed 1, J seed 2 (AMX, eager), V seed 1 (EPYC, compile)
-    32-true: {passed: 1, runs: 5}  # pass: Z9 seed 5; fail: Y seed 1, Z1 seed 2, Z3 seed 3, Z7 seed 4 (EPYC)
+    32-true: {passed: 3, runs: 4}  # pass: H5 seed 2, H6 seed 3, K2 seed 4; fail: P1 seed 1 (129.1)
   shiftnorm:
-    bf16-mixed: {passed: 3, runs: 4}  # pass: N seeds 1, 2 (AMX), T seed 1 (EPYC, compile); fail: P seed 1 (another reduction)
-    32-true: {passed: 4, runs: 6}  # pass: Z2 seed 2, Z4 seed 3, Z8 seed 4, Z10 seed 5 (EPYC); fail: Q seed 1, Z11 seed 4 at 1 thread
+    32-true: {passed: 3, runs: 5}  # pass: N2 seed 2, M4 seed 4, M5 seed 5; fail: M1 seed 1, L1 seed 3
 # Negative controls (src/shiftnorm/learn_check_controls.py): the same command on this code with one
 # patch applied, judged against its agent's threshold; the check fails if a control reaches it (then
 # it cannot tell that broken build from a healthy one). A control whose run fails (NaN) is caught.
-# Measured (docs/learning-check.md): DrQ-v2, seed 1, fast mode (2026-12-21): blind 74.8, action one
-# step off 74.8, reward_shuffle 74.7, caught (actor_sign before: 0.7, 0.02). ShiftNorm, seed 2, fp32 (2026-12-22): blind 74.4, reward_shuffle 74.4 (caught); action one step off scored
-# 169.9, as the healthy build (170.9, Z2): no break at this budget, so it is no control any more
-# (its patch is in 62d90d6, deleted in de686a4), nor is the n-step target bootstrapped with discount 1 (164.6, run Z5;
-# patch in commit a51a265). action_shuffle replaces it: 75.2 (caught, Z15).
-# actor_sign, seed 2, fp32 on an AVX2-only EPYC (2026-12-22, Z16): 37.1 (caught).
-# The controls break ShiftNorm (a DrQ-v2 subclass: the sampler and actor-loss patches reach it), on seed
-# 2: in fp32 a control is only evidence where the healthy build of its agent passes the same seed, and
-# DrQ-v2's passes 1 of 5 there (Z9), ShiftNorm's seed 2 170.9 (Z2). Before 2026-12-22 they broke DrQ-v2.
+# Measured at this budget (docs/learning-check.md "The budget since 2026-12-24"), ShiftNorm seed 2,
+# fp32, AVX2-only EPYC, where the healthy build scores 170.1 (N2): not yet measured.
+# At the budget before (batch 64, ShiftNorm 20k frames), all caught: DrQ-v2, seed 1, fast mode
+# (2026-12-21): blind 74.8, action one step off 74.8, reward_shuffle 74.7; ShiftNorm, seed 2, fp32
+# (2026-12-22): blind 74.4, reward_shuffle 74.4, action_shuffle 75.2 (Z15), actor_sign 37.1 (Z16).
+# There the action one step off scored 169.9, as the healthy build (170.9, Z2): no break, so it is
+# no control any more (its patch is in 62d90d6, deleted in de686a4), nor is the n-step target
+# bootstrapped with discount 1 (164.6, run Z5; patch in commit a51a265).
+# The controls break ShiftNorm (a DrQ-v2 subclass: the sampler and actor-loss patches reach it), on
+# seed 2, where its healthy build passes: a control is only evidence where the healthy build of its
+# agent passes the same seed. Before 2026-12-22 they broke DrQ-v2.
 controls:
   blind:
     agent: shiftnorm
@@ -98,4 +103,4 @@ controls:
     agent: shiftnorm
     patch: learn_check_controls/actor-sign.patch
     breaks: the actor minimizes Q (the maximal break; runs F2 and O in docs/learning-check.md)
-control_seeds: [2]  # null: the learners' seeds; one seed keeps the controls near 2 hours (4 x 25-30 min)
+control_seeds: [2]  # null: the learners' seeds; one seed keeps the controls near 2 hours (4 x ~30 min)

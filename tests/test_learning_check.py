@@ -180,34 +180,60 @@ def test_an_agent_passes_when_k_of_its_n_seeds_reach_the_threshold() -> None:
 
 
 def _recorded(name: str, agent: str, seed: int) -> RunResult:
-    """An evaluation curve of docs/learning-check/ (the calibration runs), as the check reads one."""
+    """An evaluation curve of docs/learning-check/, as the check reads one: a calibration file (eval and
+    train rows) or one of the command's own curves (curves/<agent>-s<seed>.csv: evaluations only)."""
     with (ROOT / "docs" / "learning-check" / f"{name}.csv").open() as f:
-        curve = [(int(r["frame"]), float(r["return"])) for r in csv.DictReader(f) if r["kind"] == "eval"]
+        rows = list(csv.DictReader(f))
+    if "kind" in rows[0]:
+        curve = [(int(r["frame"]), float(r["return"])) for r in rows if r["kind"] == "eval"]
+    else:
+        curve = [(int(r["frame"]), float(r["eval_return"])) for r in rows]
     return RunResult(agent, seed, name, "FINISHED", 0, 0.0, curve)
 
 
-def test_the_shipped_rules_pass_the_recorded_healthy_runs_and_fail_the_broken_and_stuck_ones() -> None:
-    """conf/learn_check.yaml's rules on the curves the thresholds were calibrated on: DrQ-v2's runs K
-    and J and ShiftNorm's N pass; the actor-sign-flipped runs F2 and O, and ShiftNorm's run L, stuck at
-    the saturated push, fail (the constant actions as the command measured them: 74.9 and 75.5)."""
-    randoms = [_recorded("random-K-seed1", "random", 1), _recorded("random-K-seed2", "random", 2)]
-    saturated = {1: 74.9, 2: 75.5}
+# the saturated push (+-1) on seeds 1-5 over 10 evaluation episodes, as the command measured it
+SATURATED_PUSH = {1: 74.9, 2: 75.3, 3: 75.2, 4: 74.9, 5: 75.1}
+RANDOMS = [("random-M0-fp32-avx2-seed1", 1)] + [(f"random-Z-fp32-seed{s}", s) for s in (2, 3, 4, 5)]
+
+
+def test_the_shipped_rules_pass_this_budgets_healthy_runs_and_fail_its_stuck_and_broken_ones() -> None:
+    """conf/learn_check.yaml's rules on the curves its record counts (fp32, the AVX2-only EPYC; the
+    budget since 2026-12-24, docs/learning-check.md): DrQ-v2's H5, H6, K2 and ShiftNorm's N2, M4, M5
+    pass; ShiftNorm's M1 and L1 (stuck at the push) and DrQ-v2's P1 (off it at 60k frames) fail alone;
+    the actor-sign-flipped runs F2 and O fail."""
+    randoms = [_recorded(name, "random", seed) for name, seed in RANDOMS]
     healthy = [
-        _recorded("calibration-K-seed1", "drqv2", 1),
-        _recorded("calibration-J-seed2", "drqv2", 2),
-        _recorded("calibration-N-shiftnorm-eager-seed1", "shiftnorm", 1),
-        _recorded("calibration-N-shiftnorm-eager-seed2", "shiftnorm", 2),
+        _recorded("candidate-H5-drqv2-48px-b32-anneal10k-fp32-avx2-seed2", "drqv2", 2),
+        _recorded("candidate-H6-drqv2-48px-b32-anneal10k-fp32-avx2-seed3", "drqv2", 3),
+        _recorded("candidate-K2-drqv2-48px-b32-anneal10k-fp32-avx2-seed4", "drqv2", 4),
+        _recorded("candidate-N2-shiftnorm-48px-b32-30k-fp32-avx2-seed2", "shiftnorm", 2),
+        _recorded("candidate-M4-shiftnorm-48px-b32-30k-fp32-avx2-seed4", "shiftnorm", 4),
+        _recorded("candidate-M5-shiftnorm-48px-b32-30k-fp32-avx2-seed5", "shiftnorm", 5),
     ]
-    assert judge(CHECK, randoms + healthy, saturated) == []
+    failing = {  # each fails alone, with its score, and passes its agent with the others (1 of 5 must)
+        "74.9": _recorded("candidate-M1-shiftnorm-48px-b32-30k-fp32-avx2-seed1", "shiftnorm", 1),
+        "74.6": _recorded("candidate-L1-shiftnorm-48px-b32-30k-fp32-avx2-seed3", "shiftnorm", 3),
+        "129.1": _recorded("candidate-P1-drqv2-48px-b32-anneal10k-fp32-avx2-seed1", "drqv2", 1),
+    }
+    assert judge(CHECK, randoms + healthy + list(failing.values()), SATURATED_PUSH) == []
+    for score, bad in failing.items():
+        failures = judge(CHECK, [*randoms, bad], SATURATED_PUSH)
+        assert failures == [
+            f"{bad.agent} seed {bad.seed}: mean of the last 2 eval returns {score} < threshold 150",
+            f"{bad.agent}: 0 of 1 seeds reached its threshold; at least 1 must",
+        ]
     for name, agent in [
         ("calibration-F2-broken-seed1", "drqv2"),
         ("calibration-O-shiftnorm-broken-seed1", "shiftnorm"),
-        ("calibration-L-shiftnorm-seed1", "shiftnorm"),
     ]:
-        bad = _recorded(name, agent, 1)
-        failures = judge(CHECK, [*randoms, bad], saturated)
+        failures = judge(CHECK, [*randoms, _recorded(name, agent, 1)], SATURATED_PUSH)
         assert len(failures) == 2 and failures[0].startswith(f"{agent} seed 1: "), (name, failures)
         assert failures[1] == f"{agent}: 0 of 1 seeds reached its threshold; at least 1 must"  # k of n
+    # DrQ-v2's seed 3 passes on the mean of its last 2 evaluations (214.0, 123.8), not on its last
+    h6 = healthy[1]
+    assert judge({**CHECK, "score_last_evals": 1}, [*randoms, h6], SATURATED_PUSH)[0] == (
+        "drqv2 seed 3: final eval return 123.8 < threshold 150"
+    )
 
 
 @pytest.mark.parametrize(

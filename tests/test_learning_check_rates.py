@@ -112,12 +112,12 @@ def test_the_check_states_its_seed_rule_per_precision_and_keeps_calibrated_recor
         "shiftnorm in 32-true",
         "shiftnorm in bf16-mixed",
     ]
-    # the shipped config: where it is calibrated (both learners in bf16-mixed, ShiftNorm in 32-true), a
-    # new recorded failure that pushes its rule past its bound fails here; DrQ-v2 in 32-true is not
-    # calibrated (1 of 5 recorded: 27.3%, docs/learning-check.md)
+    # the shipped config: every record it keeps (since 2026-12-24 fp32 only, both learners) is within
+    # its bound, so a new recorded failure that pushes a rule past it fails here
     real = load_check_config(CONF_DIR / "learn_check.yaml")
     n, k = len(real["seeds"]), real["min_passing_seeds"] or len(real["seeds"])
-    for agent, precision in [("drqv2", "bf16-mixed"), ("shiftnorm", "bf16-mixed"), ("shiftnorm", "32-true")]:
-        record = real["recorded_runs"][agent][precision]
+    records = [(a, p, r) for a, by_precision in real["recorded_runs"].items() for p, r in by_precision.items()]
+    assert {(a, p) for a, p, _ in records} == {("drqv2", "32-true"), ("shiftnorm", "32-true")}
+    for agent, precision, record in records:
         rate = healthy_failure_rate(n, k, record["passed"], record["runs"])
         assert rate <= real["max_healthy_failure_rate"], (agent, precision, rate)
