@@ -1,15 +1,16 @@
 # The learning check (`shiftnorm-learn-check`, `make learn-check`; docs/learning-check.md).
 # Every run: shiftnorm-train preset=<preset> task=<task> agent=<agent> seed=<seed> (+ learner_overrides
-# for the learning agents). Thresholds come from the measured runs in docs/learning-check.md (two
-# seeds each, with margin); never tune them to one seed.
+# for the learning agents). Thresholds come from the measured runs in docs/learning-check.md (with
+# margin, over several seeds); never tune them to one seed.
 preset: learn_check
 task: cartpole_swingup
 # Each agent's own budget (appended after learner_overrides; docs/learning-check.md "The budget since
 # 2026-12-24"), so the two are NOT compared at one budget: ShiftNorm's update costs ~3x DrQ-v2's here,
-# so it trains 30k frames (19-33 min a run; at 20k it passed 1 of 5 seeds) where DrQ-v2 trains the
-# preset's 60k (17-27 min); DrQ-v2's exploration noise anneals over 10k env steps (Table 3:
-# linear(1.0, 0.1, 100000), kept by ShiftNorm), without which it sat at the push in fp32 (runs
-# Z1-Z7, G1); annealed so ShiftNorm stayed at the push (G4 at 32 px, I1 at 48 px)
+# so it trains 30k frames (19-34 min a run; at 20k it passed 1 of 5 seeds) where DrQ-v2 trains the
+# preset's 60k (17-30 min); DrQ-v2's exploration noise anneals over 10k env steps (Table 3:
+# linear(1.0, 0.1, 100000), kept by ShiftNorm), without which it passed 1 of 5 seeds in fp32 at
+# batch 64 (Z9; Y, Z1, Z3, Z7 failed) and sat at the push at 32 px (G1); annealed (over 5k or 10k
+# steps) ShiftNorm stayed at the push (G4, G6 at 32 px, I1 at 48 px)
 agents: [drqv2, shiftnorm]
 agent_overrides:
   drqv2: [task.stddev_schedule.duration_steps=10000]
@@ -20,14 +21,15 @@ baseline: random  # the uniform random policy, same task, seeds and evaluation
 # uniform random actions for exactly the seed frames (1000 steps = 2000 frames; Table 3: 2000 steps)
 # and smaller MLPs (Table 3: hidden_dim 1024), a deviation the random policy has no networks for
 learner_overrides: [agent.model.num_expl_steps=1000, agent.model.hidden_dim=256]
-# pass: every learner run's final eval return >= thresholds[agent], and each threshold is at least
+# pass: at least min_passing_seeds of an agent's runs score (score_last_evals) >= thresholds[agent]
+# and pass the order test, and each threshold is at least
 # min_ratio_over_random x the random policy's mean eval return on that seed (the mean of all its
 # evaluations), and above the constant actions named by beat_constant_actions
 # Both 150, set on 2026-12-17 at the budget before (DrQ-v2 runs K/J 196.6, 172.6; ShiftNorm N 191.6,
-# 185.4) and kept: at this budget (fp32, AVX2-only EPYC) the passing scores are DrQ-v2 168.9-202.7
-# (H5, H6, K2) and ShiftNorm 157.2-170.1 (N2, M4, M5); the failing ones 74.6-74.9 (M1, L1: stuck
+# 185.4) and kept: at this budget (fp32, AVX2-only EPYC) the passing scores are DrQ-v2 152.2-202.7
+# (P5, H5, H6, K2) and ShiftNorm 157.2-170.1 (N2, M4, M5); the failing ones 74.6-74.9 (M1, L1: stuck
 # at the push) and 129.1 (P1: at the push to 50k frames, 182.8 at 60k);
-# the random policy's mean 30.0-50.5 on seeds 1-5; the saturated push 74.9-75.3; the best constant
+# the random policy's mean 44.7-53.8 on seeds 1-5; the saturated push 74.9-75.3; the best constant
 # action 173.9-175.3, above 150: the order test below says what the threshold cannot
 thresholds:
   drqv2: 150
@@ -35,7 +37,7 @@ thresholds:
 min_ratio_over_random: 2.5
 # which state-blind policies every threshold must beat: "saturated" = the constant pushes +-1 (~75,
 # where every run sits early on, docs/learning-check.md), "best" = the best of 41 constant
-# actions (~175 at +-0.4 on cartpole_swingup; no 25-minute CPU budget measured so far clears it on two seeds)
+# actions (~175 at +-0.4 on cartpole_swingup; no CPU budget measured so far clears it on two seeds)
 beat_constant_actions: saturated
 # the order test (shiftnorm.learn_check_order): a run that reaches its threshold passes only if its
 # closed-loop return beats its own actions replayed in a random order by at least this much (null:
@@ -43,10 +45,11 @@ beat_constant_actions: saturated
 # constant action cannot say on its own: the return comes from acting on the pixels. 30, from the
 # first 4 measured runs (2026-12-23, docs/learning-check.md "Do the passing policies act on their
 # pixels?"): the learned gained 61.9-87.8 (H2 66.3, H5 87.8, H6 63.1, H7 61.9), the push 0.0 (H4);
-# the command's own since: K2 93.1, N2 63.1, M4 59.8, M5 79.3
+# the command's own since: K2 93.1, N2 63.1, M4 59.8, M5 79.3, P5 99.1
 min_gain_over_shuffled_order: 30
 # a run's score: the mean of its last score_last_evals evaluations, not the last one alone (one
-# evaluation is a 3-episode mean: the random policy's ranged 17-122 in one run). With 2, DrQ-v2's
+# evaluation was a 3-episode mean until 2026-12-21, 10 since: the random policy's 3-episode ones
+# ranged 17-122 in one run). With 2, DrQ-v2's
 # seed 3 (H6: 214.0 then 123.8) passes, which its last evaluation alone would fail
 # (tests/test_learning_check.py judges docs/learning-check/'s curves)
 score_last_evals: 2
@@ -55,8 +58,8 @@ score_last_evals: 2
 # chosen from recorded_runs: the strictest k of the 5 seeds whose estimated rate of failing a
 # healthy build (shiftnorm.learn_check_rates: beta-binomial from the record) is at most
 # max_healthy_failure_rate. The command states the rate for the precision its runs used. In 32-true
-# one k for both allows k = 1 only: ShiftNorm 3 of 5, 4.5% (k = 2: 17.5%); DrQ-v2 3 of 4, 2.4%
-# (k = 2: 10.3%).
+# one k for both allows k = 1 only: ShiftNorm 3 of 5, 4.5% (k = 2: 17.5%); DrQ-v2 4 of 5, 1.3%
+# (k = 2: 6.7%).
 # No bf16 run is recorded at this budget, so in bf16 the command says the rate is unknown.
 min_passing_seeds: 1
 max_healthy_failure_rate: 0.05
@@ -69,14 +72,15 @@ max_healthy_failure_rate: 0.05
 # ShiftNorm bf16 3 of 4, fp32 4 of 6; those runs are not counted here.
 recorded_runs:
   drqv2:
-    32-true: {passed: 3, runs: 4}  # pass: H5 seed 2, H6 seed 3, K2 seed 4; fail: P1 seed 1 (129.1)
+    32-true: {passed: 4, runs: 5}  # pass: H5 seed 2, H6 seed 3, K2 seed 4, P5 seed 5; fail: P1 seed 1
   shiftnorm:
     32-true: {passed: 3, runs: 5}  # pass: N2 seed 2, M4 seed 4, M5 seed 5; fail: M1 seed 1, L1 seed 3
 # Negative controls (src/shiftnorm/learn_check_controls.py): the same command on this code with one
 # patch applied, judged against its agent's threshold; the check fails if a control reaches it (then
 # it cannot tell that broken build from a healthy one). A control whose run fails (NaN) is caught.
 # Measured at this budget (docs/learning-check.md "The budget since 2026-12-24"), ShiftNorm seed 2,
-# fp32, AVX2-only EPYC, where the healthy build scores 170.1 (N2): not yet measured.
+# fp32, AVX2-only EPYC, where the healthy build scores 170.1 (N2): blind 74.9 (R2b, caught); the other three
+# not yet measured at this budget.
 # At the budget before (batch 64, ShiftNorm 20k frames), all caught: DrQ-v2, seed 1, fast mode
 # (2026-12-21): blind 74.8, action one step off 74.8, reward_shuffle 74.7; ShiftNorm, seed 2, fp32
 # (2026-12-22): blind 74.4, reward_shuffle 74.4, action_shuffle 75.2 (Z15), actor_sign 37.1 (Z16).

@@ -1,6 +1,7 @@
-"""docs/images/learning-check-curves.png: the learning check's calibration runs (docs/learning-check.md),
-eval return against env frames, from the CSVs in docs/learning-check/. Measured data only; run
-`python scripts/plot_learning_check.py` after adding runs."""
+"""docs/images/learning-check-curves.png: the learning check's recorded runs at its budget since
+2026-12-24 (docs/learning-check.md "The budget since 2026-12-24"), eval return against env frames,
+from the CSVs in docs/learning-check/. Measured data only; run `python scripts/plot_learning_check.py`
+after adding runs."""
 
 from __future__ import annotations
 
@@ -14,51 +15,73 @@ import matplotlib.pyplot as plt
 
 DATA = Path(__file__).resolve().parents[1] / "docs" / "learning-check"
 OUT = DATA.parent / "images" / "learning-check-curves.png"
-THRESHOLD, BEST_CONSTANT = 150, 175  # conf/learn_check.yaml; docs/learning-check.md (174.9 / 178.1)
+THRESHOLD, BEST_CONSTANT = 150, 175  # conf/learn_check.yaml; docs/learning-check.md (173.9-175.3)
+STYLES = {1: "-", 2: "--", 3: "-.", 4: ":", 5: (0, (5, 1))}
 PANELS = {
-    "DrQ-v2 (60k frames)": [
-        ("calibration-K-seed1.csv", "seed 1", "C0", "-"),
-        ("calibration-J-seed2.csv", "seed 2", "C0", "--"),
-        ("calibration-F2-broken-seed1.csv", "actor sign flipped, seed 1", "C3", ":"),
-    ],
-    "ShiftNorm (20k frames)": [
-        ("calibration-N-shiftnorm-eager-seed1.csv", "seed 1", "C1", "-"),
-        ("calibration-N-shiftnorm-eager-seed2.csv", "seed 2", "C1", "--"),
-        ("calibration-O-shiftnorm-broken-seed1.csv", "actor sign flipped, seed 1", "C3", ":"),
-    ],
+    "DrQ-v2 (60k frames, noise annealed over 10k env steps)": (
+        "C0",
+        {
+            1: "candidate-P1-drqv2-48px-b32-anneal10k-fp32-avx2-seed1.csv",
+            2: "candidate-H5-drqv2-48px-b32-anneal10k-fp32-avx2-seed2.csv",
+            3: "candidate-H6-drqv2-48px-b32-anneal10k-fp32-avx2-seed3.csv",
+            4: "candidate-K2-drqv2-48px-b32-anneal10k-fp32-avx2-seed4.csv",
+            5: "candidate-P5-drqv2-48px-b32-anneal10k-fp32-avx2-seed5.csv",
+        },
+    ),
+    "ShiftNorm (30k frames, Table 3's noise)": (
+        "C1",
+        {
+            1: "candidate-M1-shiftnorm-48px-b32-30k-fp32-avx2-seed1.csv",
+            2: "candidate-N2-shiftnorm-48px-b32-30k-fp32-avx2-seed2.csv",
+            3: "candidate-L1-shiftnorm-48px-b32-30k-fp32-avx2-seed3.csv",
+            4: "candidate-M4-shiftnorm-48px-b32-30k-fp32-avx2-seed4.csv",
+            5: "candidate-M5-shiftnorm-48px-b32-30k-fp32-avx2-seed5.csv",
+        },
+    ),
 }
-RANDOM = [("random-K-seed1.csv", "random policy, seed 1"), ("random-K-seed2.csv", "random policy, seed 2")]
+CONTROLS = {
+    "ShiftNorm (30k frames, Table 3's noise)": [
+        ("control-R2b-blind-shiftnorm-48px-b32-30k-fp32-avx2-seed2.csv", "blind control, seed 2")
+    ]
+}
+RANDOM = ("random-Z-fp32-seed2.csv", "random policy, seed 2")
 
 
 def eval_curve(name: str) -> tuple[list[int], list[float]]:
+    """A calibration file (eval and train rows) or one of the command's curves (evaluations only)."""
     with (DATA / name).open() as f:
-        rows = [r for r in csv.DictReader(f) if r["kind"] == "eval"]
-    return [int(r["frame"]) for r in rows], [float(r["return"]) for r in rows]
+        rows = list(csv.DictReader(f))
+    if "kind" in rows[0]:
+        rows = [{"frame": r["frame"], "eval_return": r["return"]} for r in rows if r["kind"] == "eval"]
+    return [int(r["frame"]) for r in rows], [float(r["eval_return"]) for r in rows]
 
 
 def main() -> None:
     fig, axes = plt.subplots(1, 2, figsize=(12, 3.6), sharey=True)
-    for ax, (title, runs) in zip(axes, PANELS.items(), strict=True):
+    for ax, (title, (color, runs)) in zip(axes, PANELS.items(), strict=True):
         last = 0
-        for name, label, color, style in runs:
+        for seed, name in runs.items():
             frames, returns = eval_curve(name)
-            ax.plot(frames, returns, style, color=color, marker="o", ms=3, label=label)
+            ax.plot(frames, returns, ls=STYLES[seed], color=color, marker="o", ms=3, label=f"seed {seed}")
             last = max(last, frames[-1])
-        for name, label in RANDOM:
-            frames, returns = eval_curve(name)
-            kept = [(f, r) for f, r in zip(frames, returns, strict=True) if f <= last]
-            ax.plot(*zip(*kept, strict=True), color="0.6", lw=1, label=label)
+        for name, label in CONTROLS.get(title, []):
+            ax.plot(*eval_curve(name), color="C3", marker="x", ms=4, lw=1, label=label)
+        frames, returns = eval_curve(RANDOM[0])
+        kept = [(f, r) for f, r in zip(frames, returns, strict=True) if f <= last]
+        ax.plot(*zip(*kept, strict=True), color="0.6", lw=1, label=RANDOM[1])
         ax.axhline(THRESHOLD, color="k", lw=0.8, ls="-.", label=f"threshold {THRESHOLD}")
         ax.axhline(
             BEST_CONSTANT, color="0.4", lw=0.8, ls=(0, (1, 3)), label=f"best constant action ~{BEST_CONSTANT}"
         )
-        ax.set_title(title)
+        ax.set_title(title, fontsize=9)
         ax.set_xlabel("env frames")
         ax.grid(alpha=0.3)
-    axes[0].set_ylabel("eval return (3 episodes)")
+    axes[0].set_ylabel("eval return (10 episodes)")
+    axes[0].legend(fontsize=7, loc="upper left")
     axes[1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))
     fig.suptitle(
-        "Learning check, cartpole_swingup at reduced size (48x48, bf16, AMX CPU): not the paper's settings",
+        "Learning check, cartpole_swingup at its reduced budget (48x48, batch 32, fp32, AVX2-only CPU): "
+        "not the paper's settings",
         fontsize=9,
     )
     fig.tight_layout()

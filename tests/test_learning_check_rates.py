@@ -116,7 +116,7 @@ def test_the_check_states_its_seed_rule_per_precision_and_keeps_calibrated_recor
     # its bound, so a new recorded failure that pushes a rule past it fails here
     real = load_check_config(CONF_DIR / "learn_check.yaml")
     n, k = len(real["seeds"]), real["min_passing_seeds"] or len(real["seeds"])
-    records = [(a, p, r) for a, by_precision in real["recorded_runs"].items() for p, r in by_precision.items()]
+    records = [(a, p, r) for a, by_p in real["recorded_runs"].items() for p, r in by_p.items()]
     assert {(a, p) for a, p, _ in records} == {("drqv2", "32-true"), ("shiftnorm", "32-true")}
     for agent, precision, record in records:
         rate = healthy_failure_rate(n, k, record["passed"], record["runs"])

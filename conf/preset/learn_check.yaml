@@ -1,7 +1,7 @@
 # @package _global_
 # The learning check's runs (`shiftnorm-learn-check`, docs/learning-check.md). NOT a paper setting:
 # a budget chosen on a 2-core AVX2-only EPYC in fp32 by measuring candidates (runs H1-P5,
-# docs/learning-check.md "The budget since 2026-12-24"); 17-27 min a run for DrQ-v2, 19-33 for
+# docs/learning-check.md "The budget since 2026-12-24"); 17-30 min a run for DrQ-v2, 19-34 for
 # ShiftNorm (its 30k frames: agent_overrides in conf/learn_check.yaml). Its deviations: 48x48 images
 # (Table 3: 84), batch 32 (Table 3: 256; 64 until 2026-12-24, which passed DrQ-v2 1 of 5 in fp32),
 # 2000 seed frames (Table 3: 4000; with num_expl_steps 1000 and hidden_dim 256 (Table 3: 1024) for
