@@ -198,7 +198,7 @@ RANDOMS = [("random-M0-fp32-avx2-seed1", 1)] + [(f"random-Z-fp32-seed{s}", s) fo
 
 def test_the_shipped_rules_pass_this_budgets_healthy_runs_and_fail_its_stuck_and_broken_ones() -> None:
     """conf/learn_check.yaml's rules on the curves its record counts (fp32, the AVX2-only EPYC; the
-    budget since 2026-12-24, docs/learning-check.md): DrQ-v2's H5, H6, K2 and ShiftNorm's N2, M4, M5
+    budget since 2026-12-24, docs/learning-check.md): DrQ-v2's H5, H6, K2, P5 and ShiftNorm's N2, M4, M5
     pass; ShiftNorm's M1 and L1 (stuck at the push) and DrQ-v2's P1 (off it at 60k frames) fail alone;
     the actor-sign-flipped runs F2 and O fail."""
     randoms = [_recorded(name, "random", seed) for name, seed in RANDOMS]
@@ -206,6 +206,7 @@ def test_the_shipped_rules_pass_this_budgets_healthy_runs_and_fail_its_stuck_and
         _recorded("candidate-H5-drqv2-48px-b32-anneal10k-fp32-avx2-seed2", "drqv2", 2),
         _recorded("candidate-H6-drqv2-48px-b32-anneal10k-fp32-avx2-seed3", "drqv2", 3),
         _recorded("candidate-K2-drqv2-48px-b32-anneal10k-fp32-avx2-seed4", "drqv2", 4),
+        _recorded("candidate-P5-drqv2-48px-b32-anneal10k-fp32-avx2-seed5", "drqv2", 5),
         _recorded("candidate-N2-shiftnorm-48px-b32-30k-fp32-avx2-seed2", "shiftnorm", 2),
         _recorded("candidate-M4-shiftnorm-48px-b32-30k-fp32-avx2-seed4", "shiftnorm", 4),
         _recorded("candidate-M5-shiftnorm-48px-b32-30k-fp32-avx2-seed5", "shiftnorm", 5),
