@@ -5,7 +5,6 @@ after adding runs."""
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 import matplotlib
@@ -13,12 +12,17 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
+from shiftnorm.config.compose import CONF_DIR
+from shiftnorm.learn_check import load_check_config, read_curve
+
 DATA = Path(__file__).resolve().parents[1] / "docs" / "learning-check"
 OUT = DATA.parent / "images" / "learning-check-curves.png"
-THRESHOLD, BEST_CONSTANT = 150, 175  # conf/learn_check.yaml; docs/learning-check.md (173.9-175.3)
+THRESHOLDS = load_check_config(CONF_DIR / "learn_check.yaml")["thresholds"]
+BEST_CONSTANT = 175  # measured per seed by the command: 173.9-175.3 (docs/learning-check.md)
 STYLES = {1: "-", 2: "--", 3: "-.", 4: ":", 5: (0, (5, 1))}
 PANELS = {
     "DrQ-v2 (60k frames, noise annealed over 10k env steps)": (
+        "drqv2",
         "C0",
         {
             1: "candidate-P1-drqv2-48px-b32-anneal10k-fp32-avx2-seed1.csv",
@@ -29,6 +33,7 @@ PANELS = {
         },
     ),
     "ShiftNorm (30k frames, Table 3's noise)": (
+        "shiftnorm",
         "C1",
         {
             1: "candidate-M1-shiftnorm-48px-b32-30k-fp32-avx2-seed1.csv",
@@ -48,17 +53,13 @@ RANDOM = ("random-Z-fp32-seed2.csv", "random policy, seed 2")
 
 
 def eval_curve(name: str) -> tuple[list[int], list[float]]:
-    """A calibration file (eval and train rows) or one of the command's curves (evaluations only)."""
-    with (DATA / name).open() as f:
-        rows = list(csv.DictReader(f))
-    if "kind" in rows[0]:
-        rows = [{"frame": r["frame"], "eval_return": r["return"]} for r in rows if r["kind"] == "eval"]
-    return [int(r["frame"]) for r in rows], [float(r["eval_return"]) for r in rows]
+    frames, returns = zip(*read_curve(DATA / name), strict=True)
+    return list(frames), list(returns)
 
 
 def main() -> None:
     fig, axes = plt.subplots(1, 2, figsize=(12, 3.6), sharey=True)
-    for ax, (title, (color, runs)) in zip(axes, PANELS.items(), strict=True):
+    for ax, (title, (agent, color, runs)) in zip(axes, PANELS.items(), strict=True):
         last = 0
         for seed, name in runs.items():
             frames, returns = eval_curve(name)
@@ -69,7 +70,8 @@ def main() -> None:
         frames, returns = eval_curve(RANDOM[0])
         kept = [(f, r) for f, r in zip(frames, returns, strict=True) if f <= last]
         ax.plot(*zip(*kept, strict=True), color="0.6", lw=1, label=RANDOM[1])
-        ax.axhline(THRESHOLD, color="k", lw=0.8, ls="-.", label=f"threshold {THRESHOLD}")
+        threshold = THRESHOLDS[agent]
+        ax.axhline(threshold, color="k", lw=0.8, ls="-.", label=f"threshold {threshold}")
         ax.axhline(
             BEST_CONSTANT, color="0.4", lw=0.8, ls=(0, (1, 3)), label=f"best constant action ~{BEST_CONSTANT}"
         )

@@ -25,7 +25,9 @@ from shiftnorm.learn_check import (
     judge,
     load_check_config,
     main,
+    read_curve,
     train_command,
+    write_curve,
 )
 from shiftnorm.learn_check_baselines import best_constant_action_return, saturated_push_return
 from tests.conftest import CHEAP_PIXELS, seed_mlflow_store
@@ -180,15 +182,16 @@ def test_an_agent_passes_when_k_of_its_n_seeds_reach_the_threshold() -> None:
 
 
 def _recorded(name: str, agent: str, seed: int) -> RunResult:
-    """An evaluation curve of docs/learning-check/, as the check reads one: a calibration file (eval and
-    train rows) or one of the command's own curves (curves/<agent>-s<seed>.csv: evaluations only)."""
-    with (ROOT / "docs" / "learning-check" / f"{name}.csv").open() as f:
-        rows = list(csv.DictReader(f))
-    if "kind" in rows[0]:
-        curve = [(int(r["frame"]), float(r["return"])) for r in rows if r["kind"] == "eval"]
-    else:
-        curve = [(int(r["frame"]), float(r["eval_return"])) for r in rows]
+    """An evaluation curve of docs/learning-check/, as the check reads one."""
+    curve = read_curve(ROOT / "docs" / "learning-check" / f"{name}.csv")
     return RunResult(agent, seed, name, "FINISHED", 0, 0.0, curve)
+
+
+def test_a_written_curve_reads_back_and_a_calibration_file_gives_its_eval_rows(tmp_path: Path) -> None:
+    run = RunResult("drqv2", 3, "id", "FINISHED", 0, 1.0, [(0, 12.34567), (10000, 150.0)])
+    assert read_curve(write_curve(run, tmp_path)) == [(0, 12.346), (10000, 150.0)]  # 3 decimals
+    (tmp_path / "old.csv").write_text("frame,kind,return\n0,eval,5.5\n1000,train,9.0\n2000,eval,7.25\n")
+    assert read_curve(tmp_path / "old.csv") == [(0, 5.5), (2000, 7.25)]
 
 
 # the saturated push (+-1) on seeds 1-5 over 10 evaluation episodes, as the command measured it

@@ -199,6 +199,16 @@ def write_curve(result: RunResult, folder: Path) -> Path:
     return path
 
 
+def read_curve(path: Path) -> list[tuple[int, float]]:
+    """(env frame, eval return) of a curve CSV: write_curve's ``frame,eval_return``, or the calibration
+    files of docs/learning-check/ written before it (``frame,kind,return``; their eval rows)."""
+    with path.open() as f:
+        rows = list(csv.DictReader(f))
+    if rows and "kind" in rows[0]:
+        return [(int(r["frame"]), float(r["return"])) for r in rows if r["kind"] == "eval"]
+    return [(int(r["frame"]), float(r["eval_return"])) for r in rows]
+
+
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(
         prog="shiftnorm-learn-check",
