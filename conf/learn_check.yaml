@@ -78,9 +78,11 @@ recorded_runs:
 # Negative controls (src/shiftnorm/learn_check_controls.py): the same command on this code with one
 # patch applied, judged against its agent's threshold; the check fails if a control reaches it (then
 # it cannot tell that broken build from a healthy one). A control whose run fails (NaN) is caught.
-# Measured at this budget (docs/learning-check.md "The budget since 2026-12-24"), ShiftNorm seed 2,
-# fp32, AVX2-only EPYC, where the healthy build scores 170.1 (N2): blind 74.9 (R2b, caught); the other three
-# not yet measured at this budget.
+# Measured at this budget (docs/learning-check.md "The four controls at this budget"), ShiftNorm seed 2,
+# fp32, AVX2-only EPYC, where the healthy build scores 170.1 (N2), all caught: blind 74.9 (R2b),
+# reward_shuffle 74.9 (R2c), actor_sign 58.9 (R2d), and action_shuffle 146.0 (R2a) only by 4.0: its last
+# evaluation was 154.4 and its policy acts on its pixels (order gain +73.5), so the order test would not
+# catch it above 150 either; a weak break at this budget, not a margin.
 # At the budget before (batch 64, ShiftNorm 20k frames), all caught: DrQ-v2, seed 1, fast mode
 # (2026-12-21): blind 74.8, action one step off 74.8, reward_shuffle 74.7; ShiftNorm, seed 2, fp32
 # (2026-12-22): blind 74.4, reward_shuffle 74.4, action_shuffle 75.2 (Z15), actor_sign 37.1 (Z16).

@@ -44,9 +44,17 @@ PANELS = {
         },
     ),
 }
+# the four negative controls at this budget, all on ShiftNorm's seed 2: (run, control, colour)
+CONTROL_RUNS = [
+    ("R2b", "blind", "C3"),
+    ("R2a", "action_shuffle", "C2"),
+    ("R2c", "reward_shuffle", "C4"),
+    ("R2d", "actor_sign", "C5"),
+]
 CONTROLS = {
     "ShiftNorm (30k frames, Table 3's noise)": [
-        ("control-R2b-blind-shiftnorm-48px-b32-30k-fp32-avx2-seed2.csv", "blind control, seed 2")
+        (f"control-{run}-{name}-shiftnorm-48px-b32-30k-fp32-avx2-seed2.csv", f"control {name}, seed 2", color)
+        for run, name, color in CONTROL_RUNS
     ]
 }
 RANDOM = ("random-Z-fp32-seed2.csv", "random policy, seed 2")
@@ -65,8 +73,8 @@ def main() -> None:
             frames, returns = eval_curve(name)
             ax.plot(frames, returns, ls=STYLES[seed], color=color, marker="o", ms=3, label=f"seed {seed}")
             last = max(last, frames[-1])
-        for name, label in CONTROLS.get(title, []):
-            ax.plot(*eval_curve(name), color="C3", marker="x", ms=4, lw=1, label=label)
+        for name, label, control_color in CONTROLS.get(title, []):
+            ax.plot(*eval_curve(name), color=control_color, marker="x", ms=4, lw=1, label=label)
         frames, returns = eval_curve(RANDOM[0])
         kept = [(f, r) for f, r in zip(frames, returns, strict=True) if f <= last]
         ax.plot(*zip(*kept, strict=True), color="0.6", lw=1, label=RANDOM[1])
