@@ -11,6 +11,7 @@ import json
 import re
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -238,6 +239,37 @@ def test_the_shipped_rules_pass_this_budgets_healthy_runs_and_fail_its_stuck_and
     assert judge({**CHECK, "score_last_evals": 1}, [*randoms, h6], SATURATED_PUSH)[0] == (
         "drqv2 seed 3: final eval return 123.8 < threshold 150"
     )
+
+
+def test_the_shipped_rules_catch_this_budgets_four_controls_and_action_shuffle_only_on_the_last_2() -> None:
+    """The four controls at this budget (runs R2a-R2d, ShiftNorm seed 2, fp32, AVX2-only EPYC;
+    docs/learning-check.md "The four controls at this budget") are caught by conf/learn_check.yaml's
+    rules beside the healthy N2 on the same seed; action_shuffle (146.0) only because the score is
+    the mean of the last 2 evaluations: its last one, 154.4, reaches the threshold, and the order test
+    (off here) would not catch it either (its final weights gain +73.5, the docs)."""
+    randoms = [_recorded(name, "random", seed) for name, seed in RANDOMS]
+    healthy = _recorded("candidate-N2-shiftnorm-48px-b32-30k-fp32-avx2-seed2", "shiftnorm", 2)
+    controls = {
+        name: replace(
+            _recorded(f"control-{run}-{name}-shiftnorm-48px-b32-30k-fp32-avx2-seed2", name, 2),
+            control_of="shiftnorm",
+        )
+        for run, name in [
+            ("R2a", "action_shuffle"),
+            ("R2b", "blind"),
+            ("R2c", "reward_shuffle"),
+            ("R2d", "actor_sign"),
+        ]
+    }
+    scores = {name: round(r.score(CHECK["score_last_evals"]), 1) for name, r in controls.items()}
+    assert scores == {"action_shuffle": 146.0, "blind": 74.9, "reward_shuffle": 74.9, "actor_sign": 58.9}
+    assert judge(CHECK, [*randoms, healthy, *controls.values()], SATURATED_PUSH) == []
+    assert judge(
+        {**CHECK, "score_last_evals": 1}, [*randoms, healthy, *controls.values()], SATURATED_PUSH
+    ) == [
+        "control action_shuffle seed 2: final eval return 154.4 >= shiftnorm's threshold 150; "
+        "the check cannot tell this broken build from a healthy one"
+    ]
 
 
 @pytest.mark.parametrize(
