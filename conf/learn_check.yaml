@@ -82,7 +82,8 @@ recorded_runs:
 # fp32, AVX2-only EPYC, where the healthy build scores 170.1 (N2), all caught: blind 74.9 (R2b),
 # reward_shuffle 74.9 (R2c), actor_sign 58.9 (R2d), and action_shuffle 146.0 (R2a) only by 4.0: its last
 # evaluation was 154.4 and its policy acts on its pixels (order gain +73.5), so the order test would not
-# catch it above 150 either; a weak break at this budget, not a margin.
+# catch it above 150 either. On seed 5 (R5a) it scored 183.7, above the healthy M5's 164.7 (order
+# gain +64.1): the check fails there; at this budget this patch is not a break the check can see.
 # At the budget before (batch 64, ShiftNorm 20k frames), all caught: DrQ-v2, seed 1, fast mode
 # (2026-12-21): blind 74.8, action one step off 74.8, reward_shuffle 74.7; ShiftNorm, seed 2, fp32
 # (2026-12-22): blind 74.4, reward_shuffle 74.4, action_shuffle 75.2 (Z15), actor_sign 37.1 (Z16).
