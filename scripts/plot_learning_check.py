@@ -44,17 +44,22 @@ PANELS = {
         },
     ),
 }
-# the four negative controls at this budget, all on ShiftNorm's seed 2: (run, control, colour)
+# the negative controls at this budget, all breaking ShiftNorm: (run, control, seed, colour)
 CONTROL_RUNS = [
-    ("R2b", "blind", "C3"),
-    ("R2a", "action_shuffle", "C2"),
-    ("R2c", "reward_shuffle", "C4"),
-    ("R2d", "actor_sign", "C5"),
+    ("R2b", "blind", 2, "C3"),
+    ("R2a", "action_shuffle", 2, "C2"),
+    ("R2c", "reward_shuffle", 2, "C4"),
+    ("R2d", "actor_sign", 2, "C5"),
+    ("R5a", "action_shuffle", 5, "C6"),  # the check fails on it: 183.7 against the healthy M5's 164.7
 ]
 CONTROLS = {
     "ShiftNorm (30k frames, Table 3's noise)": [
-        (f"control-{run}-{name}-shiftnorm-48px-b32-30k-fp32-avx2-seed2.csv", f"control {name}, seed 2", color)
-        for run, name, color in CONTROL_RUNS
+        (
+            f"control-{run}-{name}-shiftnorm-48px-b32-30k-fp32-avx2-seed{seed}.csv",
+            f"control {name}, seed {seed}",
+            color,
+        )
+        for run, name, seed, color in CONTROL_RUNS
     ]
 }
 RANDOM = ("random-Z-fp32-seed2.csv", "random policy, seed 2")
