@@ -90,7 +90,7 @@ cluster-smoke: install
 	bash scripts/cluster/smoke.sh
 
 # Does it learn? DrQ-v2 and ShiftNorm x 5 seeds, the random policy and 4 broken-build controls on
-# cartpole_swingup, judged by conf/learn_check.yaml (~5-8 h on 2 AVX2 CPU cores in fp32; docs/learning-check.md).
+# cartpole_swingup, judged by conf/learn_check.yaml (~8-11 h on 2 AVX2 CPU cores in fp32, 12 of them control runs; it fails at this budget: docs/learning-check.md).
 # One agent or control at a time: make learn-check ARGS="--controls blind"; then ARGS="--no-train".
 learn-check: install
 	$(BIN)/shiftnorm-learn-check --work learn-check $(ARGS)

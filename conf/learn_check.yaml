@@ -82,8 +82,10 @@ recorded_runs:
 # fp32, AVX2-only EPYC, where the healthy build scores 170.1 (N2), all caught: blind 74.9 (R2b),
 # reward_shuffle 74.9 (R2c), actor_sign 58.9 (R2d), and action_shuffle 146.0 (R2a) only by 4.0: its last
 # evaluation was 154.4 and its policy acts on its pixels (order gain +73.5), so the order test would not
-# catch it above 150 either. On seed 5 (R5a) it scored 183.7, above the healthy M5's 164.7 (order
-# gain +64.1): the check fails there; at this budget this patch is not a break the check can see.
+# catch it above 150 either. On seed 4 (R4a) it scored 95.1, caught (213.4 at 10k frames, then 109.7,
+# 80.4). On seed 5 (R5a) it scored 183.7, above the healthy M5's 164.7 (order gain +64.1): the check
+# fails there; at this budget this patch is not a break the check can see (docs/learning-check.md
+# "action_shuffle on seeds 2, 4 and 5": ~13% of random, untrained feedback laws reach 150 too).
 # At the budget before (batch 64, ShiftNorm 20k frames), all caught: DrQ-v2, seed 1, fast mode
 # (2026-12-21): blind 74.8, action one step off 74.8, reward_shuffle 74.7; ShiftNorm, seed 2, fp32
 # (2026-12-22): blind 74.4, reward_shuffle 74.4, action_shuffle 75.2 (Z15), actor_sign 37.1 (Z16).
@@ -110,4 +112,9 @@ controls:
     agent: shiftnorm
     patch: learn_check_controls/actor-sign.patch
     breaks: the actor minimizes Q (the maximal break; runs F2 and O in docs/learning-check.md)
-control_seeds: [2]  # null: the learners' seeds; one seed keeps the controls near 2 hours (4 x ~30 min)
+# The seeds where the healthy fp32 ShiftNorm passes (N2, M4, M5): a control is judged wherever its
+# being caught is evidence, not on the one seed where all four happen to be caught ([2] until
+# 2026-12-24, which passed by that seed's luck: action_shuffle passes seed 5). null: the learners'
+# seeds. 12 control runs, ~5-6 h on 2 AVX2 cores in fp32; with them `make learn-check` FAILS at this
+# budget (action_shuffle seed 5), as it should while it cannot tell that build from a healthy one.
+control_seeds: [2, 4, 5]

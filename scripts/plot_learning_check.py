@@ -50,6 +50,7 @@ CONTROL_RUNS = [
     ("R2a", "action_shuffle", 2, "C2"),
     ("R2c", "reward_shuffle", 2, "C4"),
     ("R2d", "actor_sign", 2, "C5"),
+    ("R4a", "action_shuffle", 4, "C9"),  # caught: 95.1 (213.4 at 10k frames)
     ("R5a", "action_shuffle", 5, "C6"),  # the check fails on it: 183.7 against the healthy M5's 164.7
 ]
 CONTROLS = {

@@ -272,6 +272,30 @@ def test_the_shipped_rules_catch_this_budgets_four_controls_and_action_shuffle_o
     ]
 
 
+def test_the_shipped_rules_fail_this_budget_on_action_shuffles_seed_5_and_catch_it_on_seeds_2_and_4() -> None:
+    """action_shuffle on every seed where the healthy ShiftNorm passes (control_seeds: R2a, R4a,
+    R5a; docs/learning-check.md "action_shuffle on seeds 2, 4 and 5"): caught on 2 (146.0) and 4
+    (95.1, after 213.4 at 10k frames), not on 5 (183.7, above the healthy M5's 164.7), so the
+    shipped check fails at this budget, as `make learn-check` does."""
+    assert CHECK["control_seeds"] == [2, 4, 5]
+    randoms = [_recorded(name, "random", seed) for name, seed in RANDOMS]
+    healthy = [
+        _recorded(f"candidate-{run}-shiftnorm-48px-b32-30k-fp32-avx2-seed{seed}", "shiftnorm", seed)
+        for run, seed in [("N2", 2), ("M4", 4), ("M5", 5)]
+    ]
+    name = "control-{}-action_shuffle-shiftnorm-48px-b32-30k-fp32-avx2-seed{}"
+    controls = [
+        replace(_recorded(name.format(run, seed), "action_shuffle", seed), control_of="shiftnorm")
+        for run, seed in [("R2a", 2), ("R4a", 4), ("R5a", 5)]
+    ]
+    assert [round(r.score(CHECK["score_last_evals"]), 1) for r in controls] == [146.0, 95.1, 183.7]
+    assert [round(r.score(CHECK["score_last_evals"]), 1) for r in healthy] == [170.1, 157.2, 164.7]
+    assert judge(CHECK, [*randoms, *healthy, *controls], SATURATED_PUSH) == [
+        "control action_shuffle seed 5: mean of the last 2 eval returns 183.7 >= shiftnorm's threshold 150; "
+        "the check cannot tell this broken build from a healthy one"
+    ]
+
+
 @pytest.mark.parametrize(
     ("key", "value", "message"),
     [
