@@ -72,7 +72,9 @@ max_healthy_failure_rate: 0.05
 # ShiftNorm bf16 3 of 4, fp32 4 of 6; those runs are not counted here.
 recorded_runs:
   drqv2:
-    32-true: {passed: 4, runs: 5}  # pass: H5 seed 2, H6 seed 3, K2 seed 4, P5 seed 5; fail: P1 seed 1
+    # pass: H5 seed 2, H6 seed 3, K2 seed 4, P5 seed 5; fail: P1 seed 1. Not counted: T2, seed 2 at 1
+    # thread (172.8, pass), a repeat of H5's seed under another rounding, not an independent draw
+    32-true: {passed: 4, runs: 5}
   shiftnorm:
     32-true: {passed: 3, runs: 5}  # pass: N2 seed 2, M4 seed 4, M5 seed 5; fail: M1 seed 1, L1 seed 3
 # Negative controls (src/shiftnorm/learn_check_controls.py): the same command on this code with one
