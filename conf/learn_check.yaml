@@ -87,7 +87,7 @@ recorded_runs:
 # catch it above 150 either. On seed 4 (R4a) it scored 95.1, caught (213.4 at 10k frames, then 109.7,
 # 80.4). On seed 5 (R5a) it scored 183.7, above the healthy M5's 164.7 (order gain +64.1): the check
 # fails there; at this budget this patch is not a break the check can see (docs/learning-check.md
-# "action_shuffle on seeds 2, 4 and 5": ~13% of random, untrained feedback laws reach 150 too).
+# "action_shuffle on seeds 2, 4 and 5": 7-16% of random, untrained feedback laws per seed pass too).
 # At the budget before (batch 64, ShiftNorm 20k frames), all caught: DrQ-v2, seed 1, fast mode
 # (2026-12-21): blind 74.8, action one step off 74.8, reward_shuffle 74.7; ShiftNorm, seed 2, fp32
 # (2026-12-22): blind 74.4, reward_shuffle 74.4, action_shuffle 75.2 (Z15), actor_sign 37.1 (Z16).
