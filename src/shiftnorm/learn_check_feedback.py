@@ -13,7 +13,7 @@ scored as the check scores a run: the mean return of the evaluation env's first 
 action held for ``action_repeat`` physics steps, closed loop and with each episode's own actions
 replayed in a random order (the order test's gain). The fraction of random policies that reach a
 threshold and the order test's margin is the rate at which a build that learned nothing, but acts
-on its pixels, would pass them (docs/learning-check.md, "Random feedback policies").
+on its pixels, would pass them (docs/learning-check.md, "action_shuffle on seeds 2, 4 and 5").
 
 Physics only (nothing renders): the physics observation is more than a policy sees in 48 px frames,
 so this is a reference class, not a model of any broken build.
