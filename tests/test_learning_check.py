@@ -6,6 +6,7 @@ The check itself (``-m learning``, ~7 h on 2 CPU cores at 5 seeds) is deselected
 
 from __future__ import annotations
 
+import argparse
 import csv
 import json
 import re
@@ -26,6 +27,7 @@ from shiftnorm.learn_check import (
     judge,
     load_check_config,
     main,
+    planned_runs,
     read_curve,
     train_command,
     write_curve,
@@ -277,16 +279,20 @@ def test_the_shipped_rules_fail_this_budget_on_action_shuffles_seed_5_and_catch_
     R5a; docs/learning-check.md "action_shuffle on seeds 2, 4 and 5"): caught on 2 (146.0) and 4
     (95.1, after 213.4 at 10k frames), not on 5 (183.7, above the healthy M5's 164.7), so the
     shipped check fails at this budget, as `make learn-check` does."""
-    assert CHECK["control_seeds"] == [2, 4, 5]
+    # the action_shuffle runs the shipped check plans, each judged on its recorded curve
+    shipped = planned_runs(CHECK, argparse.Namespace(agents=None, controls=["action_shuffle"], seeds=None))
+    seeds = [seed for name, seed in shipped if name == "action_shuffle"]
+    assert seeds == [2, 4, 5]
     randoms = [_recorded(name, "random", seed) for name, seed in RANDOMS]
+    healthy_runs, control_runs = {2: "N2", 4: "M4", 5: "M5"}, {2: "R2a", 4: "R4a", 5: "R5a"}
     healthy = [
-        _recorded(f"candidate-{run}-shiftnorm-48px-b32-30k-fp32-avx2-seed{seed}", "shiftnorm", seed)
-        for run, seed in [("N2", 2), ("M4", 4), ("M5", 5)]
+        _recorded(f"candidate-{healthy_runs[s]}-shiftnorm-48px-b32-30k-fp32-avx2-seed{s}", "shiftnorm", s)
+        for s in seeds
     ]
     name = "control-{}-action_shuffle-shiftnorm-48px-b32-30k-fp32-avx2-seed{}"
     controls = [
-        replace(_recorded(name.format(run, seed), "action_shuffle", seed), control_of="shiftnorm")
-        for run, seed in [("R2a", 2), ("R4a", 4), ("R5a", 5)]
+        replace(_recorded(name.format(control_runs[s], s), "action_shuffle", s), control_of="shiftnorm")
+        for s in seeds
     ]
     assert [round(r.score(CHECK["score_last_evals"]), 1) for r in controls] == [146.0, 95.1, 183.7]
     assert [round(r.score(CHECK["score_last_evals"]), 1) for r in healthy] == [170.1, 157.2, 164.7]
