@@ -88,6 +88,8 @@ recorded_runs:
 # 80.4). On seed 5 (R5a) it scored 183.7, above the healthy M5's 164.7 (order gain +64.1): the check
 # fails there; at this budget this patch is not a break the check can see (docs/learning-check.md
 # "action_shuffle on seeds 2, 4 and 5": 7-16% of random, untrained feedback laws per seed pass too).
+# On seed 5 blind scored 75.0 (R5b) and reward_shuffle 119.2 (R5c; its last evaluation 163.2):
+# both caught, beside action_shuffle's pass.
 # At the budget before (batch 64, ShiftNorm 20k frames), all caught: DrQ-v2, seed 1, fast mode
 # (2026-12-21): blind 74.8, action one step off 74.8, reward_shuffle 74.7; ShiftNorm, seed 2, fp32
 # (2026-12-22): blind 74.4, reward_shuffle 74.4, action_shuffle 75.2 (Z15), actor_sign 37.1 (Z16).
@@ -95,8 +97,8 @@ recorded_runs:
 # no control any more (its patch is in 62d90d6, deleted in de686a4), nor is the n-step target
 # bootstrapped with discount 1 (164.6, run Z5; patch in commit a51a265).
 # The controls break ShiftNorm (a DrQ-v2 subclass: the sampler and actor-loss patches reach it), on
-# seed 2, where its healthy build passes: a control is only evidence where the healthy build of its
-# agent passes the same seed. Before 2026-12-22 they broke DrQ-v2.
+# control_seeds (below): a control is only evidence where the healthy build of its agent passes the
+# same seed. Before 2026-12-22 they broke DrQ-v2.
 controls:
   blind:
     agent: shiftnorm
@@ -117,6 +119,7 @@ controls:
 # The seeds where the healthy fp32 ShiftNorm passes (N2, M4, M5): a control is judged wherever its
 # being caught is evidence, not on the one seed where all four happen to be caught ([2] until
 # 2026-12-24, which passed by that seed's luck: action_shuffle passes seed 5). null: the learners'
-# seeds. 12 control runs, ~5-6 h on 2 AVX2 cores in fp32; with them `make learn-check` FAILS at this
-# budget (action_shuffle seed 5), as it should while it cannot tell that build from a healthy one.
+# seeds. 12 control runs, ~4.5-7 h on 2 AVX2 cores in fp32 (22-35 min each); with them
+# `make learn-check` FAILS at this budget (action_shuffle seed 5), as it should while it cannot tell
+# that build from a healthy one.
 control_seeds: [2, 4, 5]

@@ -301,3 +301,62 @@ def test_actions_are_rescaled_to_each_actuators_bounds_on_quadruped_walk():
         np.testing.assert_array_equal(ts.action, np.full(env.action_shape, unit, dtype=np.float32))
     with pytest.raises(ValueError, match=r"\[-1, 1\]"):
         env.step(np.full(env.action_shape, 1.5, dtype=np.float32))
+
+
+CHEAP = RenderEffects(shadows=False, reflections=False, multisampling=False)
+
+
+def _play_to_the_end(env: DMCPixels, actions: np.ndarray) -> tuple[list[float], list[np.ndarray]]:
+    """Step ``actions`` (cycled) until the episode ends: each step's reward and observation."""
+    rewards, observations = [], []
+    step = 0
+    while True:
+        ts = env.step(actions[step % len(actions)])
+        rewards.append(ts.reward)
+        observations.append(ts.observation)
+        step += 1
+        if ts.last:
+            return rewards, observations
+
+
+# RK4 (cartpole) and Euler (walker): dm_control's step expects different mjData fields current
+@pytest.mark.parametrize("task", ["cartpole_swingup", "walker_walk"])
+def test_a_restored_snapshot_continues_the_episode_bit_for_bit(task):
+    """Branch an episode mid-way, play another action sequence to the end, go back and replay the
+    first: the same rewards and frames bit for bit, and the episode ends at the same step (the time
+    limit counts from the episode's start, not from the restore)."""
+    env = DMCPixels(task, seed=3, image_size=16, render=CHEAP)
+    rng = np.random.default_rng(0)
+    shape = (50, *env.action_shape)
+    env.reset()
+    for action in rng.uniform(-1, 1, size=shape).astype(np.float32):
+        env.step(action)
+    snap = env.snapshot()
+    first, other = (rng.uniform(-1, 1, size=shape).astype(np.float32) for _ in range(2))
+    rewards, observations = _play_to_the_end(env, first)
+    assert len(rewards) == 500 - 50  # both tasks: 1000 frames at action repeat 2
+    env.restore(snap)
+    other_rewards, _ = _play_to_the_end(env, other)
+    assert len(other_rewards) == len(rewards) and other_rewards != rewards
+    env.restore(snap)
+    again_rewards, again_observations = _play_to_the_end(env, first)
+    assert again_rewards == rewards
+    for a, b in zip(again_observations, observations, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_snapshot_restores_the_frame_stack_of_its_step():
+    env = DMCPixels("cartpole_swingup", seed=1, image_size=16, render=CHEAP)
+    env.reset()
+    ts = env.step(np.ones(1, np.float32))
+    snap = env.snapshot()
+    for _ in range(3):
+        env.step(-np.ones(1, np.float32))
+    env.restore(snap)
+    np.testing.assert_array_equal(env._stack(), ts.observation)
+
+
+def test_snapshot_outside_an_episode_raises():
+    env = DMCPixels("cartpole_swingup", seed=1, image_size=16, render=CHEAP)
+    with pytest.raises(RuntimeError, match="snapshot\\(\\) outside an episode"):
+        env.snapshot()

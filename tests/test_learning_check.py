@@ -302,6 +302,33 @@ def test_the_shipped_rules_fail_this_budget_on_action_shuffles_seed_5_and_catch_
     ]
 
 
+def test_on_seed_5_the_shipped_rules_catch_blind_and_reward_shuffle_and_fail_only_on_action_shuffle() -> None:
+    """The three controls run on ShiftNorm's seed 5 (R5a-R5c, docs/learning-check.md "blind and
+    reward_shuffle on seed 5"), judged beside the healthy M5 (164.7): blind sits at the saturated
+    push and reward_shuffle's score (119.2) is caught, so the check's one failure there is
+    action_shuffle's (183.7)."""
+    randoms = [_recorded(name, "random", seed) for name, seed in RANDOMS]
+    healthy = _recorded("candidate-M5-shiftnorm-48px-b32-30k-fp32-avx2-seed5", "shiftnorm", 5)
+    controls = [
+        replace(
+            _recorded(f"control-{run}-{name}-shiftnorm-48px-b32-30k-fp32-avx2-seed5", name, 5),
+            control_of="shiftnorm",
+        )
+        for run, name in [("R5a", "action_shuffle"), ("R5b", "blind"), ("R5c", "reward_shuffle")]
+    ]
+    assert [round(r.score(CHECK["score_last_evals"]), 1) for r in controls] == [183.7, 75.0, 119.2]
+    assert judge(CHECK, [*randoms, healthy, *controls], SATURATED_PUSH) == [
+        "control action_shuffle seed 5: mean of the last 2 eval returns 183.7 >= shiftnorm's threshold 150; "
+        "the check cannot tell this broken build from a healthy one"
+    ]
+    # reward_shuffle left the push at its last evaluation (163.2): judged on it alone, it passes too
+    assert judge({**CHECK, "score_last_evals": 1}, [*randoms, healthy, *controls], SATURATED_PUSH) == [
+        f"control {name} seed 5: final eval return {last} >= shiftnorm's threshold 150; "
+        "the check cannot tell this broken build from a healthy one"
+        for name, last in [("action_shuffle", 178.2), ("reward_shuffle", 163.2)]
+    ]
+
+
 @pytest.mark.parametrize(
     ("key", "value", "message"),
     [

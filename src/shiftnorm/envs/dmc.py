@@ -20,9 +20,14 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 if os.environ["MUJOCO_GL"] == "egl":
     os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
+import mujoco
 from dm_control import suite
 
 from shiftnorm.paper import PAPER_TASKS
+
+# MuJoCo's state for an exact continuation: time, positions, velocities, activations, the solver's
+# warm start, controls and applied forces (mj_getState's mjSTATE_INTEGRATION)
+INTEGRATION_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 
 
 @dataclass(frozen=True)
@@ -55,6 +60,15 @@ class TimeStep:
     discount: float  # product over the action repeat; 1 at reset
     first: bool
     last: bool
+
+
+@dataclass(frozen=True)
+class EnvSnapshot:
+    """A mid-episode state of a ``DMCPixels`` env (its ``snapshot`` and ``restore``)."""
+
+    physics: np.ndarray  # mj_getState(INTEGRATION_STATE)
+    step_count: int  # dm_control's control steps so far: where the time limit ends the episode
+    frames: tuple[np.ndarray, ...]  # the frame stack, oldest first
 
 
 def split_task_name(name: str) -> tuple[str, str]:
@@ -160,6 +174,30 @@ class DMCPixels:
         return TimeStep(
             self._stack(), frame, action, float(reward), float(discount), first=False, last=ts.last()
         )
+
+    def snapshot(self) -> EnvSnapshot:
+        """This mid-episode state, to branch the episode from it (``restore``; counterfactual returns,
+        scripts/critic_ranking.py): after a restore the same actions give the same rewards and frames,
+        bit for bit. The task's RandomState is not in it: only ``reset`` reads it."""
+        if self._needs_reset:
+            raise RuntimeError("snapshot() outside an episode: call reset() first")
+        return EnvSnapshot(
+            physics=self._env.physics.get_state(INTEGRATION_STATE),
+            step_count=self._env._step_count,  # dm_control has no public accessor for it
+            frames=tuple(frame.copy() for frame in self._frames),
+        )
+
+    def restore(self, snapshot: EnvSnapshot) -> None:
+        """Back to ``snapshot`` (taken on this env), mid-episode."""
+        physics = self._env.physics
+        physics.set_state(snapshot.physics, INTEGRATION_STATE)
+        # dm_control steps Euler tasks from mj_step2, which expects mj_step1's fields current
+        mujoco.mj_forward(physics.model.ptr, physics.data.ptr)
+        self._env._step_count = snapshot.step_count
+        self._env._reset_next_step = False
+        self._needs_reset = False
+        self._frames.clear()
+        self._frames.extend(frame.copy() for frame in snapshot.frames)
 
     def to_actuator_range(self, action: np.ndarray) -> np.ndarray:
         """The policy's [-1, 1] on this task's actuators (``to_actuator_range`` below)."""
