@@ -37,9 +37,10 @@ import numpy as np
 import torch
 
 from shiftnorm.agents.online import evaluation_mode
+from shiftnorm.data.eval_episodes import run_episodes
 from shiftnorm.envs.dmc import DMCPixels, EnvSnapshot
-from shiftnorm.evaluate import EvalConfig, build_agent, checkpoint_file, load
-from shiftnorm.train import EVAL_SEED_OFFSET, make_env
+from shiftnorm.evaluate import EvalConfig, checkpoint_file
+from shiftnorm.learn_check_order import load_checkpoint_policy
 
 
 def branch_return(
@@ -78,39 +79,40 @@ def rank_correlation(x: np.ndarray, y: np.ndarray) -> float:
 
 
 def measure(path: Path, episodes: int, every: int, horizon: int) -> dict[str, float]:
-    loaded = load(path, EvalConfig(checkpoint=str(path)))
-    cfg = loaded.cfg
-    env = make_env(cfg, cfg.seed + EVAL_SEED_OFFSET)
+    run = load_checkpoint_policy(path)
+    env, agent = run.fresh_env(), run.agent
     if env.action_shape != (1,):
         raise SystemExit(f"{path}: action shape {env.action_shape}; this measurement needs a 1-D action")
-    agent = build_agent(loaded, env, make_env(cfg, cfg.seed))
-    step = loaded.frames // cfg.task.action_repeat
-    gamma = float(cfg.agent.replay.discount)  # the run's discount per env step, its critic's
-    plus, minus = np.ones(1, np.float32), -np.ones(1, np.float32)
-    gaps, diffs, returns = [], [], []
+    gamma = float(run.cfg.agent.replay.discount)  # the run's discount per env step, its critic's
+    kept: list[tuple[EnvSnapshot, np.ndarray]] = []
+    t = 0  # env steps into the current episode
+
+    def new_episode(_: int) -> None:
+        nonlocal t
+        t = 0
+
+    def keeping(obs: np.ndarray, env_step: int, eval_mode: bool) -> np.ndarray:
+        nonlocal t
+        if t % every == every // 2:
+            kept.append((env.snapshot(), obs))
+        t += 1
+        return agent.act(obs, env_step, eval_mode)
+
     with torch.no_grad():
-        for _ in range(episodes):
-            ts, t, total, kept = env.reset(), 0, 0.0, []
-            while not ts.last:
-                if t % every == every // 2:
-                    kept.append((env.snapshot(), ts.observation))
-                ts = env.step(agent.act(ts.observation, step, True))
-                total += ts.reward
-                t += 1
-            returns.append(total)
-            # the branches run after the episode: they do not touch the task's RandomState, which
-            # alone decides the next reset, so the episodes are the evaluation's
-            for snap, obs in kept:
-                gaps.append(action_gap(agent, obs))
-                diffs.append(
-                    branch_return(env, agent, snap, plus, horizon, step, gamma)
-                    - branch_return(env, agent, snap, minus, horizon, step, gamma)
-                )
+        done = run_episodes(env, keeping, episodes, run.env_step, before_episode=new_episode)
+        # the branches run after the episodes, so they change none of them
+        plus, minus = np.ones(1, np.float32), -np.ones(1, np.float32)
+        gaps = [action_gap(agent, obs) for _, obs in kept]
+        diffs = [
+            branch_return(env, agent, snap, plus, horizon, run.env_step, gamma)
+            - branch_return(env, agent, snap, minus, horizon, run.env_step, gamma)
+            for snap, _ in kept
+        ]
     g, d = np.array(gaps), np.array(diffs)
     counted = (g != 0) & (d != 0)
     agree = int(np.sum(np.sign(g[counted]) == np.sign(d[counted])))
     return {
-        "eval_return": float(np.mean(returns)),
+        "eval_return": float(np.mean(done.returns)),
         "states": int(counted.sum()),
         "agreement": agree / max(int(counted.sum()), 1),
         "p": one_sided_binomial_p(agree, int(counted.sum())),

@@ -81,14 +81,17 @@ def order_test(make_env: Callable[[], DMCPixels], policy: Policy, episodes: int,
     return OrderTest(float(np.mean(closed)), float(np.mean(shuffled)))
 
 
-def checkpoint_episodes(
-    path: Path, episodes: int
-) -> tuple[list[float], list[list[np.ndarray]], Callable[[], DMCPixels]]:
-    """A training run's checkpoint on the eval env of its training seed, acting as
-    ``shiftnorm-eval checkpoint=<path>`` acts: the returns and actions of ``episodes`` episodes, and a
-    factory of fresh envs whose episodes start where those did."""
-    import torch
+@dataclass(frozen=True)
+class CheckpointPolicy:
+    """A training run's checkpoint as ``shiftnorm-eval checkpoint=<path>`` loads it."""
 
+    agent: Any  # the trained agent, its weights loaded, in eval mode
+    cfg: Any  # the run's composed config
+    fresh_env: Callable[[], DMCPixels]  # each call a fresh eval env of the training seed: the same episodes
+    env_step: int  # the training env step the checkpoint reached (what the policy is told)
+
+
+def load_checkpoint_policy(path: Path) -> CheckpointPolicy:
     from shiftnorm.evaluate import EvalConfig, build_agent, load
     from shiftnorm.train import EVAL_SEED_OFFSET, make_env
 
@@ -98,13 +101,22 @@ def checkpoint_episodes(
     def fresh_env() -> DMCPixels:
         return make_env(cfg, cfg.seed + EVAL_SEED_OFFSET)
 
-    env = fresh_env()
-    agent = build_agent(loaded, env, make_env(cfg, cfg.seed))
+    agent = build_agent(loaded, fresh_env(), make_env(cfg, cfg.seed))
+    return CheckpointPolicy(agent, cfg, fresh_env, loaded.frames // cfg.task.action_repeat)
+
+
+def checkpoint_episodes(
+    path: Path, episodes: int
+) -> tuple[list[float], list[list[np.ndarray]], Callable[[], DMCPixels]]:
+    """A training run's checkpoint on the eval env of its training seed, acting as
+    ``shiftnorm-eval checkpoint=<path>`` acts: the returns and actions of ``episodes`` episodes, and a
+    factory of fresh envs whose episodes start where those did."""
+    import torch
+
+    run = load_checkpoint_policy(path)
     with torch.no_grad():
-        returns, sequences = recorded_episodes(
-            env, agent.act, episodes, loaded.frames // cfg.task.action_repeat
-        )
-    return returns, sequences, fresh_env
+        returns, sequences = recorded_episodes(run.fresh_env(), run.agent.act, episodes, run.env_step)
+    return returns, sequences, run.fresh_env
 
 
 def checkpoint_order_test(path: Path, episodes: int) -> OrderTest:
