@@ -29,6 +29,7 @@ from shiftnorm.learn_check import (
     main,
     planned_runs,
     read_curve,
+    summary_lines,
     train_command,
     write_curve,
 )
@@ -108,6 +109,22 @@ def test_judge_passes_healthy_runs_and_names_each_failure() -> None:
         "shiftnorm: threshold 120 is not above 120.0, what a constant action scores on seed 2; "
         "reaching it does not show a policy that looks at the pixels"
     ]
+
+
+def test_the_summary_columns_line_up_under_a_control_name_longer_than_12() -> None:
+    """reward_shuffle and action_shuffle (14 characters) overflowed the 12-wide name column, so
+    their rows' seeds and scores stood two characters right of the header's (R5c's log)."""
+    rows = [
+        _result("random", 5, 40.0),
+        _result("shiftnorm", 5, 170.0),
+        replace(_result("reward_shuffle", 5, 119.2), control_of="shiftnorm"),
+    ]
+    header, *lines = summary_lines(CHECK, rows)
+    seed_end = header.index("seed") + len("seed")
+    score_end = header.index("score") + len("score")
+    for line, expected_score in zip(lines, ["25.0", "90.0", "64.6"], strict=True):
+        assert line[seed_end - 1] == "5" and line[seed_end] == " ", line
+        assert line[:score_end].endswith(expected_score), line
 
 
 def test_best_constant_action_return_on_cartpole_swingup() -> None:

@@ -170,9 +170,11 @@ def paired_differences(check: dict[str, Any], results: list[RunResult]) -> dict[
 
 
 def summary_lines(check: dict[str, Any], results: list[RunResult]) -> list[str]:
+    # the name column fits the longest name (a control's, e.g. reward_shuffle, overflowed 12)
+    width = max([12] + [len(r.agent) + 1 for r in results])
     lines = [
-        f"{'agent':<12}{'seed':>5}{'score':>14}{'threshold':>11}{'minutes':>9}  {'precision, threads':<20}"
-        f"{'order gain':<12}curve (frame: return)"
+        f"{'agent':<{width}}{'seed':>5}{'score':>14}{'threshold':>11}{'minutes':>9}  "
+        f"{'precision, threads':<20}{'order gain':<12}curve (frame: return)"
     ]
     last = int(check.get("score_last_evals", 1))
     for r in results:
@@ -184,7 +186,7 @@ def summary_lines(check: dict[str, Any], results: list[RunResult]) -> list[str]:
         mode = f"{r.precision or '-'}, {r.threads or '?'}"
         gain = "-" if r.order_gain is None else f"{r.order_gain:+.1f}"  # shiftnorm.learn_check_order
         lines.append(
-            f"{r.agent:<12}{r.seed:>5}{score:>14}{threshold!s:>11}{r.wall_s / 60:>9.1f}  {mode:<20}"
+            f"{r.agent:<{width}}{r.seed:>5}{score:>14}{threshold!s:>11}{r.wall_s / 60:>9.1f}  {mode:<20}"
             f"{gain:<12}{points}"
         )
     return lines
