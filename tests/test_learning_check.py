@@ -260,6 +260,35 @@ def test_the_shipped_rules_pass_this_budgets_healthy_runs_and_fail_its_stuck_and
     )
 
 
+def test_at_one_thread_shiftnorms_seed_2_fails_and_either_learners_five_seeds_still_pass_1_of_5() -> None:
+    """The runs at 1 thread (docs/learning-check.md "ShiftNorm at one thread"): ShiftNorm's seed 2
+    (T3) sits at the push where 2 threads passed it (N2, 170.1), DrQ-v2's (T2) passes as at 2 (H5).
+    Put in place of their 2-thread runs, each learner's five seeds still pass the shipped 1 of 5."""
+    randoms = [_recorded(name, "random", seed) for name, seed in RANDOMS]
+    t3 = _recorded("candidate-T3-shiftnorm-48px-b32-30k-fp32-avx2-1thread-seed2", "shiftnorm", 2)
+    t2 = _recorded("candidate-T2-drqv2-48px-b32-anneal10k-fp32-avx2-1thread-seed2", "drqv2", 2)
+    assert judge(CHECK, [*randoms, t3], SATURATED_PUSH) == [
+        "shiftnorm seed 2: mean of the last 2 eval returns 74.9 < threshold 150",
+        "shiftnorm: 0 of 1 seeds reached its threshold; at least 1 must",
+    ]
+    assert judge(CHECK, [*randoms, t2], SATURATED_PUSH) == []
+    shiftnorm = [
+        _recorded("candidate-M1-shiftnorm-48px-b32-30k-fp32-avx2-seed1", "shiftnorm", 1),
+        t3,
+        _recorded("candidate-L1-shiftnorm-48px-b32-30k-fp32-avx2-seed3", "shiftnorm", 3),
+        _recorded("candidate-M4-shiftnorm-48px-b32-30k-fp32-avx2-seed4", "shiftnorm", 4),
+        _recorded("candidate-M5-shiftnorm-48px-b32-30k-fp32-avx2-seed5", "shiftnorm", 5),
+    ]
+    drqv2 = [
+        _recorded("candidate-P1-drqv2-48px-b32-anneal10k-fp32-avx2-seed1", "drqv2", 1),
+        t2,
+        _recorded("candidate-H6-drqv2-48px-b32-anneal10k-fp32-avx2-seed3", "drqv2", 3),
+        _recorded("candidate-K2-drqv2-48px-b32-anneal10k-fp32-avx2-seed4", "drqv2", 4),
+        _recorded("candidate-P5-drqv2-48px-b32-anneal10k-fp32-avx2-seed5", "drqv2", 5),
+    ]
+    assert judge(CHECK, randoms + shiftnorm + drqv2, SATURATED_PUSH) == []
+
+
 def test_the_shipped_rules_catch_this_budgets_four_controls_and_action_shuffle_only_on_the_last_2() -> None:
     """The four controls at this budget (runs R2a-R2d, ShiftNorm seed 2, fp32, AVX2-only EPYC;
     docs/learning-check.md "The four controls at this budget") are caught by conf/learn_check.yaml's
