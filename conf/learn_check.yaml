@@ -67,9 +67,10 @@ max_healthy_failure_rate: 0.05
 # frames, DrQ-v2's noise annealed over 10k steps) and their verdicts at the thresholds above (score =
 # the mean of the last 2 evaluations; docs/learning-check.md), per trainer.precision as the run logged
 # it: a seed's outcome depends on its rounding (fp32 and bf16 differ on the same CPU, and so do 1 and
-# 2 threads: Z8 and Z11). All on the AVX2-only EPYC, 2 threads. The budget before (batch 64, 20k
-# frames for ShiftNorm, Table 3's noise for DrQ-v2) recorded DrQ-v2 bf16 3 of 3, fp32 1 of 5 and
-# ShiftNorm bf16 3 of 4, fp32 4 of 6; those runs are not counted here.
+# 2 threads: Z8 and Z11; at this budget N2 and T3, whose 1-thread repeat of seed 2 is not counted:
+# counted, ShiftNorm's 3 of 6 would allow no k within 5%). All on the AVX2-only EPYC, 2 threads. The
+# budget before (batch 64, 20k frames for ShiftNorm, Table 3's noise for DrQ-v2) recorded DrQ-v2 bf16
+# 3 of 3, fp32 1 of 5 and ShiftNorm bf16 3 of 4, fp32 4 of 6; those runs are not counted here.
 recorded_runs:
   drqv2:
     # pass: H5 seed 2, H6 seed 3, K2 seed 4, P5 seed 5; fail: P1 seed 1. Not counted: T2, seed 2 at 1

@@ -52,6 +52,8 @@ CONTROL_RUNS = [
     ("R2d", "actor_sign", 2, "C5"),
     ("R4a", "action_shuffle", 4, "C9"),  # caught: 95.1 (213.4 at 10k frames)
     ("R5a", "action_shuffle", 5, "C6"),  # the check fails on it: 183.7 against the healthy M5's 164.7
+    ("R4b", "blind", 4, "navy"),  # caught: 75.3
+    ("R4c", "reward_shuffle", 4, "maroon"),  # caught: 75.3 (at the push as R4b; their curves overlap)
     ("R5b", "blind", 5, "C7"),  # caught: 75.0
     ("R5c", "reward_shuffle", 5, "C8"),  # caught: 119.2 (163.2 at its last evaluation)
 ]

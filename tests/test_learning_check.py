@@ -375,6 +375,23 @@ def test_on_seed_5_the_shipped_rules_catch_blind_and_reward_shuffle_and_fail_onl
     ]
 
 
+def test_on_seed_4_the_shipped_rules_catch_blind_reward_shuffle_and_action_shuffle() -> None:
+    """The three controls run on ShiftNorm's seed 4 (R4a-R4c, docs/learning-check.md "blind and
+    reward_shuffle on seed 4"), judged beside the healthy M4 (157.2): each stays below 150, so on
+    seed 4 the check passes where on seed 5 it fails on action_shuffle."""
+    randoms = [_recorded(name, "random", seed) for name, seed in RANDOMS]
+    healthy = _recorded("candidate-M4-shiftnorm-48px-b32-30k-fp32-avx2-seed4", "shiftnorm", 4)
+    controls = [
+        replace(
+            _recorded(f"control-{run}-{name}-shiftnorm-48px-b32-30k-fp32-avx2-seed4", name, 4),
+            control_of="shiftnorm",
+        )
+        for run, name in [("R4a", "action_shuffle"), ("R4b", "blind"), ("R4c", "reward_shuffle")]
+    ]
+    assert [round(r.score(CHECK["score_last_evals"]), 1) for r in controls] == [95.1, 75.3, 75.3]
+    assert judge(CHECK, [*randoms, healthy, *controls], SATURATED_PUSH) == []
+
+
 @pytest.mark.parametrize(
     ("key", "value", "message"),
     [
