@@ -272,21 +272,18 @@ def test_at_one_thread_shiftnorms_seed_2_fails_and_either_learners_five_seeds_st
         "shiftnorm: 0 of 1 seeds reached its threshold; at least 1 must",
     ]
     assert judge(CHECK, [*randoms, t2], SATURATED_PUSH) == []
-    shiftnorm = [
-        _recorded("candidate-M1-shiftnorm-48px-b32-30k-fp32-avx2-seed1", "shiftnorm", 1),
-        t3,
-        _recorded("candidate-L1-shiftnorm-48px-b32-30k-fp32-avx2-seed3", "shiftnorm", 3),
-        _recorded("candidate-M4-shiftnorm-48px-b32-30k-fp32-avx2-seed4", "shiftnorm", 4),
-        _recorded("candidate-M5-shiftnorm-48px-b32-30k-fp32-avx2-seed5", "shiftnorm", 5),
+    shiftnorm = "candidate-{}-shiftnorm-48px-b32-30k-fp32-avx2-seed{}"
+    drqv2 = "candidate-{}-drqv2-48px-b32-anneal10k-fp32-avx2-seed{}"
+    other_seeds = {  # each learner's recorded 2-thread runs of seeds 1, 3, 4, 5
+        ("shiftnorm", shiftnorm): {1: "M1", 3: "L1", 4: "M4", 5: "M5"},
+        ("drqv2", drqv2): {1: "P1", 3: "H6", 4: "K2", 5: "P5"},
+    }
+    others = [
+        _recorded(pattern.format(run, seed), agent, seed)
+        for (agent, pattern), runs in other_seeds.items()
+        for seed, run in runs.items()
     ]
-    drqv2 = [
-        _recorded("candidate-P1-drqv2-48px-b32-anneal10k-fp32-avx2-seed1", "drqv2", 1),
-        t2,
-        _recorded("candidate-H6-drqv2-48px-b32-anneal10k-fp32-avx2-seed3", "drqv2", 3),
-        _recorded("candidate-K2-drqv2-48px-b32-anneal10k-fp32-avx2-seed4", "drqv2", 4),
-        _recorded("candidate-P5-drqv2-48px-b32-anneal10k-fp32-avx2-seed5", "drqv2", 5),
-    ]
-    assert judge(CHECK, randoms + shiftnorm + drqv2, SATURATED_PUSH) == []
+    assert judge(CHECK, [*randoms, t3, t2, *others], SATURATED_PUSH) == []
 
 
 def test_the_shipped_rules_catch_this_budgets_four_controls_and_action_shuffle_only_on_the_last_2() -> None:
@@ -348,20 +345,28 @@ def test_the_shipped_rules_fail_this_budget_on_action_shuffles_seed_5_and_catch_
     ]
 
 
+def _seed_controls(seed: int, healthy_run: str) -> tuple[list[RunResult], RunResult, list[RunResult]]:
+    """The random policies, ShiftNorm's healthy run on ``seed`` and its controls R<seed>a-c there
+    (action_shuffle, blind, reward_shuffle), as the check reads them."""
+    randoms = [_recorded(name, "random", s) for name, s in RANDOMS]
+    run = f"candidate-{healthy_run}-shiftnorm-48px-b32-30k-fp32-avx2-seed{seed}"
+    healthy = _recorded(run, "shiftnorm", seed)
+    controls = [
+        replace(
+            _recorded(f"control-R{seed}{run}-{name}-shiftnorm-48px-b32-30k-fp32-avx2-seed{seed}", name, seed),
+            control_of="shiftnorm",
+        )
+        for run, name in [("a", "action_shuffle"), ("b", "blind"), ("c", "reward_shuffle")]
+    ]
+    return randoms, healthy, controls
+
+
 def test_on_seed_5_the_shipped_rules_catch_blind_and_reward_shuffle_and_fail_only_on_action_shuffle() -> None:
     """The three controls run on ShiftNorm's seed 5 (R5a-R5c, docs/learning-check.md "blind and
     reward_shuffle on seed 5"), judged beside the healthy M5 (164.7): blind sits at the saturated
     push and reward_shuffle's score (119.2) is caught, so the check's one failure there is
     action_shuffle's (183.7)."""
-    randoms = [_recorded(name, "random", seed) for name, seed in RANDOMS]
-    healthy = _recorded("candidate-M5-shiftnorm-48px-b32-30k-fp32-avx2-seed5", "shiftnorm", 5)
-    controls = [
-        replace(
-            _recorded(f"control-{run}-{name}-shiftnorm-48px-b32-30k-fp32-avx2-seed5", name, 5),
-            control_of="shiftnorm",
-        )
-        for run, name in [("R5a", "action_shuffle"), ("R5b", "blind"), ("R5c", "reward_shuffle")]
-    ]
+    randoms, healthy, controls = _seed_controls(5, "M5")
     assert [round(r.score(CHECK["score_last_evals"]), 1) for r in controls] == [183.7, 75.0, 119.2]
     assert judge(CHECK, [*randoms, healthy, *controls], SATURATED_PUSH) == [
         "control action_shuffle seed 5: mean of the last 2 eval returns 183.7 >= shiftnorm's threshold 150; "
@@ -379,15 +384,7 @@ def test_on_seed_4_the_shipped_rules_catch_blind_reward_shuffle_and_action_shuff
     """The three controls run on ShiftNorm's seed 4 (R4a-R4c, docs/learning-check.md "blind and
     reward_shuffle on seed 4"), judged beside the healthy M4 (157.2): each stays below 150, so on
     seed 4 the check passes where on seed 5 it fails on action_shuffle."""
-    randoms = [_recorded(name, "random", seed) for name, seed in RANDOMS]
-    healthy = _recorded("candidate-M4-shiftnorm-48px-b32-30k-fp32-avx2-seed4", "shiftnorm", 4)
-    controls = [
-        replace(
-            _recorded(f"control-{run}-{name}-shiftnorm-48px-b32-30k-fp32-avx2-seed4", name, 4),
-            control_of="shiftnorm",
-        )
-        for run, name in [("R4a", "action_shuffle"), ("R4b", "blind"), ("R4c", "reward_shuffle")]
-    ]
+    randoms, healthy, controls = _seed_controls(4, "M4")
     assert [round(r.score(CHECK["score_last_evals"]), 1) for r in controls] == [95.1, 75.3, 75.3]
     assert judge(CHECK, [*randoms, healthy, *controls], SATURATED_PUSH) == []
 
