@@ -77,7 +77,9 @@ recorded_runs:
     # thread (172.8, pass), a repeat of H5's seed under another rounding, not an independent draw
     32-true: {passed: 4, runs: 5}
   shiftnorm:
-    32-true: {passed: 3, runs: 5}  # pass: N2 seed 2, M4 seed 4, M5 seed 5; fail: M1 seed 1, L1 seed 3
+    # pass: N2 seed 2, M4 seed 4, M5 seed 5; fail: M1 seed 1, L1 seed 3. Not counted: T3, seed 2 at 1
+    # thread (74.9, fail), a repeat of N2's seed under another rounding, as T2 for DrQ-v2
+    32-true: {passed: 3, runs: 5}
 # Negative controls (src/shiftnorm/learn_check_controls.py): the same command on this code with one
 # patch applied, judged against its agent's threshold; the check fails if a control reaches it (then
 # it cannot tell that broken build from a healthy one). A control whose run fails (NaN) is caught.
@@ -90,7 +92,8 @@ recorded_runs:
 # fails there; at this budget this patch is not a break the check can see (docs/learning-check.md
 # "action_shuffle on seeds 2, 4 and 5": 7-16% of random, untrained feedback laws per seed pass too).
 # On seed 5 blind scored 75.0 (R5b) and reward_shuffle 119.2 (R5c; its last evaluation 163.2):
-# both caught, beside action_shuffle's pass.
+# both caught, beside action_shuffle's pass. On seed 4 blind and reward_shuffle both sat at the
+# push, 75.3 (R4b, R4c): caught, so every control run on seed 4 is. actor_sign has run on seed 2 only.
 # At the budget before (batch 64, ShiftNorm 20k frames), all caught: DrQ-v2, seed 1, fast mode
 # (2026-12-21): blind 74.8, action one step off 74.8, reward_shuffle 74.7; ShiftNorm, seed 2, fp32
 # (2026-12-22): blind 74.4, reward_shuffle 74.4, action_shuffle 75.2 (Z15), actor_sign 37.1 (Z16).
