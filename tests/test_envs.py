@@ -13,6 +13,7 @@ import pytest
 from omegaconf import OmegaConf
 
 # dm_control's suite as the module imported it, after it set MUJOCO_GL=egl for headless rendering
+from shiftnorm.envs import check_tasks
 from shiftnorm.envs.dmc import PAPER_TASKS, DMCPixels, RenderEffects, split_task_name, suite
 
 TASK_DIR = Path(__file__).resolve().parents[1] / "conf" / "task"
@@ -206,10 +207,10 @@ def test_unknown_task_in_constructor_raises():
         DMCPixels("not_a_task", seed=0)
 
 
-def test_task_configs_are_the_nine_paper_tasks():
+def test_task_configs_are_the_nine_paper_tasks_and_the_learning_checks_own():
     names = {OmegaConf.load(path).name for path in TASK_FILES}
-    assert len(TASK_FILES) == 9
-    assert names == set(PAPER_TASKS)
+    assert len(TASK_FILES) == 10
+    assert names == set(PAPER_TASKS) | {"reacher_dense"}  # src/shiftnorm/envs/check_tasks.py
     for path in TASK_FILES:
         assert OmegaConf.load(path).name == path.stem
 
@@ -219,7 +220,7 @@ def test_task_config_builds_env(path):
     cfg = OmegaConf.load(path)
     env = DMCPixels(cfg.name, seed=1, action_repeat=cfg.action_repeat, camera_id=cfg.camera_id)
     domain, task = split_task_name(cfg.name)
-    spec = suite.load(domain, task, task_kwargs={"random": 1}).action_spec()
+    spec = check_tasks.load(domain, task, task_kwargs={"random": 1}).action_spec()
     assert env.action_shape == spec.shape
     assert env.action_repeat == cfg.action_repeat
     assert env.camera_id == cfg.camera_id

@@ -13,13 +13,12 @@ import numpy as np
 
 def eval_env(task: str, seed: int):
     """The dm_control env of the evaluation episodes of ``seed`` (physics only: nothing renders)."""
-    from dm_control import suite
-
+    from shiftnorm.envs import check_tasks
     from shiftnorm.envs.dmc import split_task_name
     from shiftnorm.train import EVAL_SEED_OFFSET
 
     domain, task_name = split_task_name(task)
-    return suite.load(domain, task_name, task_kwargs={"random": seed + EVAL_SEED_OFFSET})
+    return check_tasks.load(domain, task_name, task_kwargs={"random": seed + EVAL_SEED_OFFSET})
 
 
 def _held_return(env, seed: int, episodes: int, action: np.ndarray) -> float:

@@ -9,20 +9,15 @@ last ``frame_stack`` RGB frames, oldest first on the channel axis, as in DrQ-v2.
 
 from __future__ import annotations
 
-import os
 from collections import deque
 from dataclasses import dataclass
 
-import numpy as np
-
-# Headless rendering unless the user chose a backend; must happen before mujoco is imported.
-os.environ.setdefault("MUJOCO_GL", "egl")
-if os.environ["MUJOCO_GL"] == "egl":
-    os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
-
+# The rendering backend (MUJOCO_GL) is chosen in shiftnorm/envs/__init__.py, which runs first.
 import mujoco
+import numpy as np
 from dm_control import suite
 
+from shiftnorm.envs import check_tasks
 from shiftnorm.paper import PAPER_TASKS
 
 # MuJoCo's state for an exact continuation: time, positions, velocities, activations, the solver's
@@ -73,7 +68,7 @@ class EnvSnapshot:
 
 def split_task_name(name: str) -> tuple[str, str]:
     """``cartpole_swingup`` -> (``cartpole``, ``swingup``); ``ball_in_cup_catch`` style names work too."""
-    for domain, task in suite.ALL_TASKS:
+    for domain, task in (*suite.ALL_TASKS, *check_tasks.CHECK_TASKS):
         if f"{domain}_{task}" == name:
             return domain, task
     raise ValueError(
@@ -84,7 +79,7 @@ def split_task_name(name: str) -> tuple[str, str]:
 def num_cameras(name: str) -> int:
     """How many cameras the task's model defines (loads the physics, renders nothing)."""
     domain, task = split_task_name(name)
-    return int(suite.load(domain, task).physics.model.ncam)
+    return int(check_tasks.load(domain, task).physics.model.ncam)
 
 
 class DMCPixels:
@@ -101,7 +96,7 @@ class DMCPixels:
         render: RenderEffects | None = None,
     ) -> None:
         domain, task_name = split_task_name(task)
-        self._env = suite.load(domain, task_name, task_kwargs={"random": seed})
+        self._env = check_tasks.load(domain, task_name, task_kwargs={"random": seed})
         self.render_effects = render if render is not None else RenderEffects()
         self._flag_overrides = self.render_effects.flag_overrides() or None
         if not self.render_effects.multisampling:

@@ -1,0 +1,65 @@
+"""The learning check's own task, reacher_dense, against reacher_easy and the reward written out here."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from shiftnorm.envs import check_tasks
+from shiftnorm.envs.dmc import DMCPixels, split_task_name, suite
+
+
+def test_reacher_dense_starts_every_episode_where_reacher_easy_does():
+    dense = check_tasks.load("reacher", "dense", task_kwargs={"random": 7})
+    easy = suite.load("reacher", "easy", task_kwargs={"random": 7})
+    for _ in range(3):
+        dense.reset(), easy.reset()
+        np.testing.assert_array_equal(dense.physics.data.qpos, easy.physics.data.qpos)
+        np.testing.assert_array_equal(
+            dense.physics.named.model.geom_pos["target"], easy.physics.named.model.geom_pos["target"]
+        )
+        assert dense.physics.named.model.geom_size["target", 0] == 0.05  # reacher_easy's target
+
+
+def _reward_with_finger_at(env, gap: float) -> float:
+    """The reward with the target moved so that the finger's centre sits ``gap`` beyond the sum of
+    the two radii (0: touching), along x."""
+    physics = env.physics
+    radii = physics.named.model.geom_size["target", 0] + physics.named.model.geom_size["finger", 0]
+    finger = physics.named.data.geom_xpos["finger"]
+    physics.named.model.geom_pos["target", "x"] = finger[0] + radii + gap
+    physics.named.model.geom_pos["target", "y"] = finger[1]
+    physics.forward()
+    return env.task.get_reward(physics)
+
+
+@pytest.mark.parametrize(
+    ("gap", "dense_reward", "easy_reward"),
+    [
+        (-0.01, 1.0, 1.0),  # on the target: both pay 1
+        (-0.001, 1.0, 1.0),  # (exactly touching is one rounding either side of the boundary)
+        # off it, a Gaussian that falls to 0.1 at one margin (0.05): 0.1 ** ((gap / 0.05) ** 2)
+        (0.025, 0.1**0.25, 0.0),
+        (0.05, 0.1, 0.0),
+        (0.1, 0.1**4, 0.0),
+    ],
+)
+def test_reacher_dense_pays_off_the_target_where_reacher_easy_pays_nothing(gap, dense_reward, easy_reward):
+    dense = check_tasks.load("reacher", "dense", task_kwargs={"random": 3})
+    easy = suite.load("reacher", "easy", task_kwargs={"random": 3})
+    dense.reset(), easy.reset()
+    assert _reward_with_finger_at(dense, gap) == pytest.approx(dense_reward, rel=1e-9, abs=1e-12)
+    assert _reward_with_finger_at(easy, gap) == pytest.approx(easy_reward, abs=1e-12)
+
+
+def test_reacher_dense_is_a_task_name_of_the_pixel_env():
+    assert split_task_name("reacher_dense") == ("reacher", "dense")
+    env = DMCPixels("reacher_dense", seed=1, image_size=48)
+    ts = env.reset()
+    assert ts.observation.shape == (9, 48, 48) and env.action_shape == (2,)
+    rewards = [env.step(np.zeros(2, dtype=np.float32)).reward for _ in range(3)]
+    # the same physics as reacher_dense's own env, two frames an env step (action repeat 2)
+    raw = check_tasks.load("reacher", "dense", task_kwargs={"random": 1})
+    raw.reset()
+    raw_rewards = [raw.step(np.zeros(2)).reward for _ in range(6)]
+    np.testing.assert_allclose(rewards, [raw_rewards[i] + raw_rewards[i + 1] for i in (0, 2, 4)], rtol=1e-12)
