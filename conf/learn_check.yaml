@@ -67,8 +67,9 @@ max_healthy_failure_rate: 0.05
 # frames, DrQ-v2's noise annealed over 10k steps) and their verdicts at the thresholds above (score =
 # the mean of the last 2 evaluations; docs/learning-check.md), per trainer.precision as the run logged
 # it: a seed's outcome depends on its rounding (fp32 and bf16 differ on the same CPU, and so do 1 and
-# 2 threads: Z8 and Z11; at this budget N2 and T3, whose 1-thread repeat of seed 2 is not counted:
-# counted, ShiftNorm's 3 of 6 would allow no k within 5%). All on the AVX2-only EPYC, 2 threads. The
+# 2 threads: Z8 and Z11; at this budget N2 and T3, M5 and T4, whose 1-thread repeats of seeds 2 and 5
+# are not counted: counted, ShiftNorm's 4 of 7 would keep k = 1 at 4.4%). All on the AVX2-only EPYC,
+# 2 threads. The
 # budget before (batch 64, 20k frames for ShiftNorm, Table 3's noise for DrQ-v2) recorded DrQ-v2 bf16
 # 3 of 3, fp32 1 of 5 and ShiftNorm bf16 3 of 4, fp32 4 of 6; those runs are not counted here.
 recorded_runs:
@@ -78,7 +79,8 @@ recorded_runs:
     32-true: {passed: 4, runs: 5}
   shiftnorm:
     # pass: N2 seed 2, M4 seed 4, M5 seed 5; fail: M1 seed 1, L1 seed 3. Not counted: T3, seed 2 at 1
-    # thread (74.9, fail), a repeat of N2's seed under another rounding, as T2 for DrQ-v2
+    # thread (74.9, fail), and T4, seed 5 at 1 thread (214.4, pass), repeats of N2's and M5's seeds
+    # under another rounding, as T2 for DrQ-v2
     32-true: {passed: 3, runs: 5}
 # Negative controls (src/shiftnorm/learn_check_controls.py): the same command on this code with one
 # patch applied, judged against its agent's threshold; the check fails if a control reaches it (then

@@ -286,6 +286,22 @@ def test_at_one_thread_shiftnorms_seed_2_fails_and_either_learners_five_seeds_st
     assert judge(CHECK, [*randoms, t3, t2, *others], SATURATED_PUSH) == []
 
 
+def test_at_one_thread_alone_each_learner_passes_1_of_5_shiftnorm_on_seed_5() -> None:
+    """Every 1-thread run of this budget, judged without any 2-thread one (docs/learning-check.md
+    "ShiftNorm's seed 5 at one thread"): ShiftNorm's seed 5 (T4, 214.4; 164.7 at 2 threads, M5) passes
+    where its seed 2 (T3) failed, so with DrQ-v2's seed 2 (T2) both learners pass the shipped 1 of 5."""
+    randoms = [_recorded(name, "random", seed) for name, seed in RANDOMS]
+    t4 = _recorded("candidate-T4-shiftnorm-48px-b32-30k-fp32-avx2-1thread-seed5", "shiftnorm", 5)
+    t3 = _recorded("candidate-T3-shiftnorm-48px-b32-30k-fp32-avx2-1thread-seed2", "shiftnorm", 2)
+    t2 = _recorded("candidate-T2-drqv2-48px-b32-anneal10k-fp32-avx2-1thread-seed2", "drqv2", 2)
+    assert judge(CHECK, [*randoms, t4], SATURATED_PUSH) == []
+    assert judge({**CHECK, "thresholds": {"shiftnorm": 214.5}}, [*randoms, t4], SATURATED_PUSH) == [
+        "shiftnorm seed 5: mean of the last 2 eval returns 214.4 < threshold 214.5",
+        "shiftnorm: 0 of 1 seeds reached its threshold; at least 1 must",
+    ]
+    assert judge(CHECK, [*randoms, t2, t3, t4], SATURATED_PUSH) == []
+
+
 def test_the_shipped_rules_catch_this_budgets_four_controls_and_action_shuffle_only_on_the_last_2() -> None:
     """The four controls at this budget (runs R2a-R2d, ShiftNorm seed 2, fp32, AVX2-only EPYC;
     docs/learning-check.md "The four controls at this budget") are caught by conf/learn_check.yaml's
