@@ -396,13 +396,17 @@ def test_on_seed_5_the_shipped_rules_catch_blind_and_reward_shuffle_and_fail_onl
     ]
 
 
-def test_on_seed_4_the_shipped_rules_catch_blind_reward_shuffle_and_action_shuffle() -> None:
-    """The three controls run on ShiftNorm's seed 4 (R4a-R4c, docs/learning-check.md "blind and
-    reward_shuffle on seed 4"), judged beside the healthy M4 (157.2): each stays below 150, so on
-    seed 4 the check passes where on seed 5 it fails on action_shuffle."""
+def test_on_seed_4_the_shipped_rules_catch_all_four_controls() -> None:
+    """The four controls run on ShiftNorm's seed 4 (R4a-R4d, docs/learning-check.md "blind and
+    reward_shuffle on seed 4", "actor_sign on seed 4"), judged beside the healthy M4 (157.2): each
+    stays below 150, so on seed 4 the check passes where on seed 5 it fails on action_shuffle."""
     randoms, healthy, controls = _seed_controls(4, "M4")
-    assert [round(r.score(CHECK["score_last_evals"]), 1) for r in controls] == [95.1, 75.3, 75.3]
+    actor_sign = _recorded("control-R4d-actor_sign-shiftnorm-48px-b32-30k-fp32-avx2-seed4", "actor_sign", 4)
+    controls.append(replace(actor_sign, control_of="shiftnorm"))
+    assert [round(r.score(CHECK["score_last_evals"]), 1) for r in controls] == [95.1, 75.3, 75.3, 16.8]
     assert judge(CHECK, [*randoms, healthy, *controls], SATURATED_PUSH) == []
+    # caught on its score alone, not only beside the healthy run
+    assert judge(CHECK, [*randoms, controls[-1]], SATURATED_PUSH) == []
 
 
 @pytest.mark.parametrize(
