@@ -8,7 +8,7 @@ from typing import Any
 from omegaconf import OmegaConf
 
 from shiftnorm.config.compose import CONF_DIR, compose_config
-from shiftnorm.paper import DMC_EPISODE_FRAMES, PAPER_AGENTS
+from shiftnorm.paper import DMC_EPISODE_FRAMES, PAPER_AGENTS, PAPER_TASKS
 
 PAPER_SEEDS = 5  # F.1
 
@@ -21,9 +21,9 @@ def project_grid(e2e: dict[str, Any], env: dict[str, Any] | None) -> dict[str, A
     repeat, rendering cost and episode length differ per task) and that acting cost is negligible
     in evaluation; these inputs are all recorded in the result.
     """
-    tasks = {
-        p.stem: int(OmegaConf.load(p).num_train_frames) for p in sorted(Path(CONF_DIR, "task").glob("*.yaml"))
-    }
+    # the paper's tasks only: conf/task also holds the learning check's own (reacher_dense)
+    task_dir = Path(CONF_DIR, "task")
+    tasks = {name: int(OmegaConf.load(task_dir / f"{name}.yaml").num_train_frames) for name in PAPER_TASKS}
     cfg = compose_config([])
     frames_per_agent = PAPER_SEEDS * sum(tasks.values())
     eval_fraction = cfg.num_eval_episodes * DMC_EPISODE_FRAMES / cfg.eval_every_frames
