@@ -519,6 +519,39 @@ def test_no_train_judges_the_newest_runs_in_the_store_and_passes_them(tmp_path: 
         assert [(int(r["frame"]), float(r["eval_return"])) for r in csv.DictReader(f)] == curve
 
 
+def test_a_controls_only_invocation_is_not_called_a_pass_of_the_check(tmp_path: Path, capsys) -> None:
+    """Judging one control at a time (``--controls blind``) with no failure is not the check's
+    verdict: no learner was judged, so the output must not say "learning check passed", the report's
+    ``passed`` stays false (``complete`` false), and no learner's seed rule is stated."""
+    import mlflow
+
+    config = {**CHECK, "agents": ["drqv2"], "seeds": [1], "agent_overrides": {}}
+    config |= {"controls": {"blind": {**CHECK["controls"]["blind"], "agent": "drqv2"}}, "control_seeds": [1]}
+    OmegaConf.save(OmegaConf.create(config), tmp_path / "check.yaml")
+    work = tmp_path / "work"
+    work.mkdir()
+    client = mlflow.MlflowClient(f"sqlite:///{work}/mlflow.db")
+    experiment = client.create_experiment("learn-check")
+    _log_run(client, experiment, "random-cartpole_swingup-s1", [(0, 20.0), (10000, 22.0)], "FINISHED")
+    _log_run(client, experiment, "control-blind-cartpole_swingup-s1", [(0, 25.0), (20000, 70.0)], "FINISHED")
+    argv = ["--config", str(tmp_path / "check.yaml"), "--work", str(work), "--no-train"]
+    main([*argv, "--controls", "blind", "num_eval_episodes=1"])  # no failure: returns, exit 0
+    out = capsys.readouterr().out
+    assert "learning check passed" not in out
+    assert out.splitlines()[-1].startswith("no failure in the 2 runs judged (curves in ")
+    report = json.loads((work / "learn-check.json").read_text())
+    assert (report["passed"], report["complete"], report["failures"]) == (False, False, [])
+    assert report["seed_rule"] == []
+    # the same store judged whole (the learner's run added) is the check's verdict
+    curve = [(0, 25.0), (10000, 190.0), (20000, 200.0)]
+    _log_run(client, experiment, "drqv2-cartpole_swingup-s1", curve, "FINISHED")
+    main([*argv, "num_eval_episodes=1"])
+    assert "learning check passed (3 runs" in capsys.readouterr().out
+    report = json.loads((work / "learn-check.json").read_text())
+    assert (report["passed"], report["complete"]) == (True, True)
+    assert [line.split(":")[0] for line in report["seed_rule"]] == ["drqv2 in 32-true"]
+
+
 def test_no_train_also_from_judges_the_newest_run_of_each_name_across_several_stores(
     tmp_path: Path, capsys
 ) -> None:

@@ -336,7 +336,10 @@ def main(argv: list[str] | None = None) -> None:
         write_curve(result, curves)
         results.append(result)
     works = [args.work, *args.also_from] if args.no_train else [args.work]
-    conclude(check, results, sorted({seed for _, seed in runs}), works, curves, args.overrides)
+    complete = set(planned_runs(check, argparse.Namespace(agents=None, controls=None, seeds=None))) <= set(
+        runs
+    )
+    conclude(check, results, sorted({seed for _, seed in runs}), works, curves, args.overrides, complete)
 
 
 def conclude(
@@ -346,9 +349,12 @@ def conclude(
     works: list[Path],
     curves: Path,
     overrides: list[str],
+    complete: bool = True,
 ) -> None:
     """Judge the runs against the thresholds, the random policy, the constant actions and the order
-    test; print, write <works[0]>/learn-check.json and exit 1 on a failure."""
+    test; print, write <works[0]>/learn-check.json and exit 1 on a failure. ``complete``: the runs
+    are every agent, control and seed of the config; otherwise (one agent or control at a time) no
+    failure is not a pass of the check, and the report's ``passed`` stays false."""
     work = works[0]
     episodes = int(compose_config([f"preset={check['preset']}", *overrides]).num_eval_episodes)
     results = [with_order_test(check, r, works, episodes) for r in results]
@@ -363,10 +369,10 @@ def conclude(
         for pair, diffs in paired.items()
         if diffs
     ]
-    judged: dict[str, set[str]] = {}  # each learner's precisions among the runs judged now
+    judged: dict[str, set[str]] = {}  # each learner judged now: its runs' precisions
     for r in results:
-        if r.control_of is None and r.precision:
-            judged.setdefault(r.agent, set()).add(r.precision)
+        if r.control_of is None and r.agent != check["baseline"]:
+            judged.setdefault(r.agent, set()).update({r.precision} - {""})
     rules = seed_rule_lines(check, judged)
     lines += rules
     lines += [
@@ -375,7 +381,8 @@ def conclude(
         for seed in seeds
     ]
     report = {
-        "passed": not failures,
+        "passed": not failures and complete,
+        "complete": complete,
         "failures": failures,
         "beat_constant_actions": check["beat_constant_actions"],
         "saturated_push_return": saturated,
@@ -395,7 +402,13 @@ def conclude(
     if failures:
         print("LEARNING CHECK FAILED:\n  " + "\n  ".join(failures))
         sys.exit(1)
-    print(f"learning check passed ({len(results)} runs; curves in {curves})")
+    if complete:
+        print(f"learning check passed ({len(results)} runs; curves in {curves})")
+    else:
+        print(
+            f"no failure in the {len(results)} runs judged (curves in {curves}); not the check's verdict, "
+            "which judges every agent, control and seed: shiftnorm-learn-check --no-train"
+        )
 
 
 if __name__ == "__main__":

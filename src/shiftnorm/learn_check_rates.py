@@ -47,7 +47,9 @@ def seed_rule_lines(check: dict, precisions: dict[str, set[str]] | None = None) 
     ``recorded_runs`` holds each agent's record per ``trainer.precision``: a seed's outcome depends on
     its rounding, and the records differ (fp32 and bf16 on the same CPU, docs/learning-check.md), so
     pooling them would state one rate for two different checks. ``precisions``: agent -> the
-    precisions of the runs judged now (from their MLflow params); absent: every recorded one."""
+    precisions of the runs judged now (from their MLflow params; an empty set: none logged one, so
+    every recorded one); an agent not in it is not stated (a controls-only invocation judges no
+    learner). ``precisions`` absent: every agent and every recorded precision."""
     n = len(check["seeds"])
     k = n if check.get("min_passing_seeds") is None else int(check["min_passing_seeds"])
     limit = float(check["max_healthy_failure_rate"])  # its default is set where the config is loaded
@@ -55,6 +57,8 @@ def seed_rule_lines(check: dict, precisions: dict[str, set[str]] | None = None) 
     lines = []
     records = check["recorded_runs"]
     for agent in (a for a in check.get("agents", records) if a in records):
+        if precisions is not None and agent not in precisions:
+            continue
         judged = (precisions or {}).get(agent) or set(records[agent])
         for precision in sorted(judged):
             head = f"{agent} in {precision}: at least {k} of {n} seeds must pass;"
