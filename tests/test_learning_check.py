@@ -535,7 +535,7 @@ def test_a_controls_only_invocation_is_not_called_a_pass_of_the_check(tmp_path: 
     _log_run(client, experiment, "random-cartpole_swingup-s1", [(0, 20.0), (10000, 22.0)], "FINISHED")
     _log_run(client, experiment, "control-blind-cartpole_swingup-s1", [(0, 25.0), (20000, 70.0)], "FINISHED")
     argv = ["--config", str(tmp_path / "check.yaml"), "--work", str(work), "--no-train"]
-    main([*argv, "--controls", "blind", "num_eval_episodes=1"])  # no failure: returns, exit 0
+    main([*argv, "num_eval_episodes=1", "--controls", "blind"])  # no failure: returns, exit 0
     out = capsys.readouterr().out
     assert "learning check passed" not in out
     assert out.splitlines()[-1].startswith("no failure in the 2 runs judged (curves in ")
