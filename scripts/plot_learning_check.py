@@ -57,6 +57,7 @@ CONTROL_RUNS = [
     ("R5b", "blind", 5, "C7"),  # caught: 75.0
     ("R5c", "reward_shuffle", 5, "C8"),  # caught: 119.2 (163.2 at its last evaluation)
     ("R4d", "actor_sign", 4, "olive"),  # caught: 16.8 (104.3 at 10k frames)
+    ("R5d", "actor_sign", 5, "teal"),  # caught: 11.3 (93.8 at 10k frames)
 ]
 CONTROLS = {
     "ShiftNorm (30k frames, Table 3's noise)": [

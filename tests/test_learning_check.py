@@ -377,13 +377,15 @@ def _seed_controls(seed: int, healthy_run: str) -> tuple[list[RunResult], RunRes
     return randoms, healthy, controls
 
 
-def test_on_seed_5_the_shipped_rules_catch_blind_and_reward_shuffle_and_fail_only_on_action_shuffle() -> None:
-    """The three controls run on ShiftNorm's seed 5 (R5a-R5c, docs/learning-check.md "blind and
-    reward_shuffle on seed 5"), judged beside the healthy M5 (164.7): blind sits at the saturated
-    push and reward_shuffle's score (119.2) is caught, so the check's one failure there is
-    action_shuffle's (183.7)."""
+def test_on_seed_5_the_shipped_rules_catch_three_controls_and_fail_only_on_action_shuffle() -> None:
+    """The four controls run on ShiftNorm's seed 5 (R5a-R5d, docs/learning-check.md "blind and
+    reward_shuffle on seed 5", "actor_sign on seed 5"), judged beside the healthy M5 (164.7): blind
+    sits at the saturated push, reward_shuffle's score (119.2) and actor_sign's (11.3) are caught, so
+    the check's one failure there is action_shuffle's (183.7)."""
     randoms, healthy, controls = _seed_controls(5, "M5")
-    assert [round(r.score(CHECK["score_last_evals"]), 1) for r in controls] == [183.7, 75.0, 119.2]
+    actor_sign = _recorded("control-R5d-actor_sign-shiftnorm-48px-b32-30k-fp32-avx2-seed5", "actor_sign", 5)
+    controls.append(replace(actor_sign, control_of="shiftnorm"))
+    assert [round(r.score(CHECK["score_last_evals"]), 1) for r in controls] == [183.7, 75.0, 119.2, 11.3]
     assert judge(CHECK, [*randoms, healthy, *controls], SATURATED_PUSH) == [
         "control action_shuffle seed 5: mean of the last 2 eval returns 183.7 >= shiftnorm's threshold 150; "
         "the check cannot tell this broken build from a healthy one"
@@ -394,6 +396,8 @@ def test_on_seed_5_the_shipped_rules_catch_blind_and_reward_shuffle_and_fail_onl
         "the check cannot tell this broken build from a healthy one"
         for name, last in [("action_shuffle", 178.2), ("reward_shuffle", 163.2)]
     ]
+    # actor_sign is caught on its score alone, not only beside the healthy run
+    assert judge(CHECK, [*randoms, controls[-1]], SATURATED_PUSH) == []
 
 
 def test_on_seed_4_the_shipped_rules_catch_all_four_controls() -> None:
