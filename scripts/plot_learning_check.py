@@ -13,7 +13,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 from shiftnorm.config.compose import CONF_DIR
-from shiftnorm.learn_check import load_check_config, read_curve
+from shiftnorm.learn_check import load_check_config
+from shiftnorm.learn_check_store import read_curve
 
 DATA = Path(__file__).resolve().parents[1] / "docs" / "learning-check"
 OUT = DATA.parent / "images" / "learning-check-curves.png"

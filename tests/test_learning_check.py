@@ -28,12 +28,11 @@ from shiftnorm.learn_check import (
     load_check_config,
     main,
     planned_runs,
-    read_curve,
     summary_lines,
     train_command,
-    write_curve,
 )
 from shiftnorm.learn_check_baselines import best_constant_action_return, saturated_push_return
+from shiftnorm.learn_check_store import read_curve, write_curve
 from tests.conftest import CHEAP_PIXELS, seed_mlflow_store
 
 # the shipped rules without the order test (it needs each run's final.ckpt, and the recorded runs
@@ -476,7 +475,7 @@ def test_a_run_logged_as_precision_32_is_judged_as_32_true(tmp_path: Path) -> No
     """trainer.precision=32 and 32-true are one precision (the config takes both): one record."""
     import mlflow
 
-    from shiftnorm.learn_check import read_newest_run
+    from shiftnorm.learn_check_store import read_newest_run
 
     client = mlflow.MlflowClient(f"sqlite:///{tmp_path}/mlflow.db")
     experiment = client.create_experiment("learn-check")

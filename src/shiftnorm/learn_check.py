@@ -20,7 +20,6 @@ its 20k frames (docs/learning-check.md). The check stays out of CI.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import os
 import subprocess
@@ -28,7 +27,7 @@ import sys
 import time
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any
 
 from omegaconf import OmegaConf
 
@@ -38,11 +37,8 @@ from shiftnorm.learn_check_controls import build_control_tree, check_controls, c
 from shiftnorm.learn_check_judge import RunResult, judge, paired_differences, summary_lines
 from shiftnorm.learn_check_order import with_order_test
 from shiftnorm.learn_check_rates import check_recorded_runs, seed_rule_lines
-from shiftnorm.runtime.tracking import git_commit, newest_run
-
-EVAL_METRIC = "eval/episode_reward"
-EXPERIMENT = "learn-check"  # the MLflow experiment of the check's runs, in <work>/mlflow.db
-PRECISION_ALIASES = {"32": "32-true"}  # the config accepts both spellings of fp32 (config/keys.py)
+from shiftnorm.learn_check_store import EXPERIMENT, read_newest_run, write_curve
+from shiftnorm.runtime.tracking import git_commit
 
 
 def load_check_config(path: Path) -> dict[str, Any]:
@@ -143,72 +139,6 @@ def run_one(
     return run.as_result(name, seed, agent if control else None, proc.returncode, wall)
 
 
-class StoredRun(NamedTuple):
-    """One run as the check's store holds it (read_newest_run)."""
-
-    run_id: str
-    status: str
-    curve: list[tuple[int, float]]  # (env frame, mean evaluation return)
-    precision: str  # trainer.precision as it ran (perf.cpu_mode=auto logs the mode it took)
-    threads: str  # env.torch_threads ("" before runs recorded it, 2026-12-22)
-    wall_s: float  # MLflow's end minus start (0 while it runs)
-
-    def as_result(
-        self, name: str, seed: int, control_of: str | None, exit_code: int = 0, wall_s: float | None = None
-    ) -> RunResult:
-        """This run judged as ``name`` on ``seed``; ``wall_s``: the command's own when it trained it now."""
-        wall = self.wall_s if wall_s is None else wall_s
-        run = (self.run_id, self.status, exit_code, wall, self.curve)
-        return RunResult(name, seed, *run, control_of, self.precision, self.threads)
-
-
-def read_newest_run(works: list[Path], run_name: str) -> StoredRun:
-    """The newest MLflow run of this name across the stores of these work folders (one: the check's)."""
-    import mlflow
-
-    newest = None
-    for work in works:
-        uri = f"sqlite:///{work.resolve()}/mlflow.db"
-        run = newest_run(uri, run_name, EXPERIMENT)
-        if run is not None and (newest is None or run.info.start_time > newest[1].info.start_time):
-            newest = (uri, run)
-    if newest is None:
-        return StoredRun("", "NOT_STARTED", [], "", "", 0.0)
-    uri, run = newest
-    history = mlflow.MlflowClient(uri).get_metric_history(run.info.run_id, EVAL_METRIC)
-    curve = sorted((int(m.step), float(m.value)) for m in history)
-    precision = run.data.params.get("trainer.precision", "")
-    wall = (run.info.end_time - run.info.start_time) / 1000 if run.info.end_time else 0.0
-    return StoredRun(
-        run.info.run_id,
-        run.info.status,
-        curve,
-        PRECISION_ALIASES.get(precision, precision),
-        run.data.tags.get("env.torch_threads", ""),
-        wall,
-    )
-
-
-def write_curve(result: RunResult, folder: Path) -> Path:
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"{result.agent}-s{result.seed}.csv"
-    with path.open("w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(["frame", "eval_return"])
-        writer.writerows((frame, f"{value:.3f}") for frame, value in result.curve)
-    return path
-
-
-def read_curve(path: Path) -> list[tuple[int, float]]:
-    """(env frame, eval return) of a curve CSV: write_curve's ``frame,eval_return``, or the calibration
-    files of docs/learning-check/ written before it (``frame,kind,return``; their eval rows)."""
-    with path.open() as f:
-        rows = list(csv.DictReader(f))
-    if rows and "kind" in rows[0]:
-        return [(int(r["frame"]), float(r["return"])) for r in rows if r["kind"] == "eval"]
-    return [(int(r["frame"]), float(r["eval_return"])) for r in rows]
-
-
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(
         prog="shiftnorm-learn-check",
@@ -276,6 +206,13 @@ def planned_runs(check: dict[str, Any], args: argparse.Namespace) -> list[tuple[
     return runs
 
 
+def judges_everything(check: dict[str, Any], runs: list[tuple[str, int]]) -> bool:
+    """Whether ``runs`` hold every run of the check (each agent, control and the random policy on
+    each of its seeds): only then is no failure the check's pass."""
+    everything = planned_runs(check, argparse.Namespace(agents=None, controls=None, seeds=None))
+    return set(everything) <= set(runs)
+
+
 def reuses_baseline(check: dict[str, Any], args: argparse.Namespace) -> bool:
     """Whether a finished random-policy run already in the store stands for this invocation's: the
     random policy does not learn, so when the check runs one agent or control at a time, its run of a
@@ -336,10 +273,8 @@ def main(argv: list[str] | None = None) -> None:
         write_curve(result, curves)
         results.append(result)
     works = [args.work, *args.also_from] if args.no_train else [args.work]
-    complete = set(planned_runs(check, argparse.Namespace(agents=None, controls=None, seeds=None))) <= set(
-        runs
-    )
-    conclude(check, results, sorted({seed for _, seed in runs}), works, curves, args.overrides, complete)
+    seeds = sorted({seed for _, seed in runs})
+    conclude(check, results, seeds, works, curves, args.overrides, judges_everything(check, runs))
 
 
 def conclude(

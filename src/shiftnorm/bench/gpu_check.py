@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from shiftnorm.learn_check import EVAL_METRIC
+from shiftnorm.learn_check_store import EVAL_METRIC
 
 FPS_METRIC = "perf/fps"  # collection frames/s, averaged over each logging interval
 
