@@ -79,7 +79,7 @@ def eval_curve(name: str) -> tuple[list[int], list[float]]:
 
 
 def main() -> None:
-    fig, axes = plt.subplots(1, 2, figsize=(12, 3.6), sharey=True)
+    fig, axes = plt.subplots(1, 2, figsize=(14, 3.8), sharey=True)
     for ax, (title, (agent, color, runs)) in zip(axes, PANELS.items(), strict=True):
         last = 0
         for seed, name in runs.items():
@@ -101,7 +101,8 @@ def main() -> None:
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("eval return (10 episodes)")
     axes[0].legend(fontsize=7, loc="upper left")
-    axes[1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))
+    # two columns: the seeds, 12 controls, the random policy and both lines do not fit one
+    axes[1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), ncols=2)
     fig.suptitle(
         "Learning check, cartpole_swingup at its reduced budget (48x48, batch 32, fp32, AVX2-only CPU): "
         "not the paper's settings",

@@ -301,6 +301,23 @@ def test_at_one_thread_alone_each_learner_passes_1_of_5_shiftnorm_on_seed_5() ->
     assert judge(CHECK, [*randoms, t2, t3, t4], SATURATED_PUSH) == []
 
 
+def test_at_one_thread_action_shuffle_passes_seed_5_too_so_the_check_fails_there_at_either_count() -> None:
+    """action_shuffle on seed 5 at 1 thread (T5a, docs/learning-check.md "action_shuffle on seed 5 at
+    one thread"): 169.1 with an order gain of +73.9 (183.7 at 2 threads, R5a). Judged beside the
+    healthy 1-thread T4 (214.4), the check fails on it alone: its pass of seed 5 is no one rounding's."""
+    randoms = [_recorded(name, "random", seed) for name, seed in RANDOMS]
+    t4 = _recorded("candidate-T4-shiftnorm-48px-b32-30k-fp32-avx2-1thread-seed5", "shiftnorm", 5)
+    t5a = _recorded(
+        "control-T5a-action_shuffle-shiftnorm-48px-b32-30k-fp32-avx2-1thread-seed5", "action_shuffle", 5
+    )
+    # as the command measured it: closed loop 179.4, its own actions shuffled 105.5
+    t5a = replace(t5a, control_of="shiftnorm", closed_loop_return=179.4, shuffled_return=105.5)
+    assert judge(CHECK, [*randoms, t4, t5a], SATURATED_PUSH) == [
+        "control action_shuffle seed 5: mean of the last 2 eval returns 169.1 >= shiftnorm's threshold 150; "
+        "the check cannot tell this broken build from a healthy one"
+    ]
+
+
 def test_the_shipped_rules_catch_this_budgets_four_controls_and_action_shuffle_only_on_the_last_2() -> None:
     """The four controls at this budget (runs R2a-R2d, ShiftNorm seed 2, fp32, AVX2-only EPYC;
     docs/learning-check.md "The four controls at this budget") are caught by conf/learn_check.yaml's
