@@ -500,10 +500,9 @@ def test_a_run_logged_as_precision_32_is_judged_as_32_true(tmp_path: Path) -> No
     assert read_newest_run([tmp_path], "drqv2-cartpole_swingup-s1")[3] == "32-true"
 
 
-def test_no_train_judges_the_newest_runs_in_the_store_and_passes_them(tmp_path: Path, capsys) -> None:
-    """The command's pass path: runs in <work>/mlflow.db (logged here through MLflow's client: a
-    learner that reached 200, the random policy at ~21) judged by --no-train against the shipped
-    config's rules, the constant actions computed for real; exit 0, passed, one CSV per run."""
+def _one_seed_check(tmp_path: Path) -> tuple[Path, object, str]:
+    """tmp_path/check.yaml: the shipped rules for DrQ-v2 and its blind control on seed 1; and an
+    empty store in its work folder, tmp_path/work (returned with its MLflow client and experiment)."""
     import mlflow
 
     config = {**CHECK, "agents": ["drqv2"], "seeds": [1], "agent_overrides": {}}
@@ -512,7 +511,14 @@ def test_no_train_judges_the_newest_runs_in_the_store_and_passes_them(tmp_path: 
     work = tmp_path / "work"
     work.mkdir()
     client = mlflow.MlflowClient(f"sqlite:///{work}/mlflow.db")
-    experiment = client.create_experiment("learn-check")
+    return work, client, client.create_experiment("learn-check")
+
+
+def test_no_train_judges_the_newest_runs_in_the_store_and_passes_them(tmp_path: Path, capsys) -> None:
+    """The command's pass path: runs in <work>/mlflow.db (logged here through MLflow's client: a
+    learner that reached 200, the random policy at ~21) judged by --no-train against the shipped
+    config's rules, the constant actions computed for real; exit 0, passed, one CSV per run."""
+    work, client, experiment = _one_seed_check(tmp_path)
     _log_run(client, experiment, "random-cartpole_swingup-s1", [(0, 20.0), (10000, 22.0)], "FINISHED")
     # an older, failed run of the same cell is shadowed by the newest
     _log_run(client, experiment, "drqv2-cartpole_swingup-s1", [(0, 25.0)], "FAILED")
@@ -543,15 +549,7 @@ def test_a_controls_only_invocation_is_not_called_a_pass_of_the_check(tmp_path: 
     """Judging one control at a time (``--controls blind``) with no failure is not the check's
     verdict: no learner was judged, so the output must not say "learning check passed", the report's
     ``passed`` stays false (``complete`` false), and no learner's seed rule is stated."""
-    import mlflow
-
-    config = {**CHECK, "agents": ["drqv2"], "seeds": [1], "agent_overrides": {}}
-    config |= {"controls": {"blind": {**CHECK["controls"]["blind"], "agent": "drqv2"}}, "control_seeds": [1]}
-    OmegaConf.save(OmegaConf.create(config), tmp_path / "check.yaml")
-    work = tmp_path / "work"
-    work.mkdir()
-    client = mlflow.MlflowClient(f"sqlite:///{work}/mlflow.db")
-    experiment = client.create_experiment("learn-check")
+    work, client, experiment = _one_seed_check(tmp_path)
     _log_run(client, experiment, "random-cartpole_swingup-s1", [(0, 20.0), (10000, 22.0)], "FINISHED")
     _log_run(client, experiment, "control-blind-cartpole_swingup-s1", [(0, 25.0), (20000, 70.0)], "FINISHED")
     argv = ["--config", str(tmp_path / "check.yaml"), "--work", str(work), "--no-train"]
