@@ -284,7 +284,7 @@ def conclude(
     works: list[Path],
     curves: Path,
     overrides: list[str],
-    complete: bool = True,
+    complete: bool,
 ) -> None:
     """Judge the runs against the thresholds, the random policy, the constant actions and the order
     test; print, write <works[0]>/learn-check.json and exit 1 on a failure. ``complete``: the runs

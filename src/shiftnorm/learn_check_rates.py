@@ -59,7 +59,7 @@ def seed_rule_lines(check: dict, precisions: dict[str, set[str]] | None = None) 
     for agent in (a for a in check.get("agents", records) if a in records):
         if precisions is not None and agent not in precisions:
             continue
-        judged = (precisions or {}).get(agent) or set(records[agent])
+        judged = (precisions[agent] if precisions is not None else None) or set(records[agent])
         for precision in sorted(judged):
             head = f"{agent} in {precision}: at least {k} of {n} seeds must pass;"
             if precision not in records[agent]:
