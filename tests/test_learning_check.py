@@ -429,6 +429,40 @@ def test_on_seed_4_the_shipped_rules_catch_all_four_controls() -> None:
     assert judge(CHECK, [*randoms, controls[-1]], SATURATED_PUSH) == []
 
 
+def test_at_twice_drqv2s_budget_seed_4_scores_above_every_untrained_law_and_action_shuffle_does_not() -> None:
+    """DrQ-v2 at 120k frames on seed 4 (D4, docs/learning-check.md "Twice DrQ-v2's budget on these
+    cores") and the action_shuffle build of DrQ-v2 at the same budget and seed (D4a). Judged at a
+    threshold of 240, above the best untrained feedback law of any of seeds 2, 4 and 5 (234.8), with
+    the best constant action (174.5 on seed 4) to beat and the order test on: D4 passes, D4a is
+    caught. At the shipped 60k frames the same seed's run (K2) scores 202.7, which fails there."""
+    check = {**CHECK, "thresholds": {"drqv2": 240}, "min_gain_over_shuffled_order": 30}
+    best_constant = {4: 174.5}
+    randoms = [_recorded(name, "random", seed) for name, seed in RANDOMS]
+    d4 = _recorded("candidate-D4-drqv2-48px-b32-anneal10k-120k-fp32-avx2-seed4", "drqv2", 4)
+    d4 = replace(d4, closed_loop_return=246.6, shuffled_return=79.8)  # as the command measured them
+    d4a = _recorded(
+        "control-D4a-action_shuffle-drqv2-48px-b32-anneal10k-120k-fp32-avx2-seed4", "action_shuffle", 4
+    )
+    d4a = replace(d4a, control_of="drqv2")
+    assert round(d4.score(2), 1) == 246.8 and round(d4a.score(2), 1) == 74.9
+    assert judge(check, [*randoms, d4, d4a], best_constant) == []
+    # D4's first 60k frames are K2's curve, to the printed digit: K2 is D4 stopped at 60k frames
+    k2 = _recorded("candidate-K2-drqv2-48px-b32-anneal10k-fp32-avx2-seed4", "drqv2", 4)
+    assert d4.curve[:7] == k2.curve
+    assert judge(
+        check, [*randoms, replace(k2, closed_loop_return=0.0, shuffled_return=0.0)], best_constant
+    ) == [
+        "drqv2 seed 4: mean of the last 2 eval returns 202.7 < threshold 240",
+        "drqv2: 0 of 1 seeds reached its threshold; at least 1 must",
+    ]
+    # the control would be caught only if it stays below the threshold: a D4a that scored as D4 does fails
+    as_healthy = replace(d4a, curve=d4.curve)
+    assert judge(check, [*randoms, d4, as_healthy], best_constant) == [
+        "control action_shuffle seed 4: mean of the last 2 eval returns 246.8 >= drqv2's threshold 240; "
+        "the check cannot tell this broken build from a healthy one"
+    ]
+
+
 @pytest.mark.parametrize(
     ("key", "value", "message"),
     [
