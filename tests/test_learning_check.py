@@ -449,9 +449,7 @@ def test_at_twice_drqv2s_budget_seed_4_scores_above_every_untrained_law_and_acti
     # D4's first 60k frames are K2's curve, to the printed digit: K2 is D4 stopped at 60k frames
     k2 = _recorded("candidate-K2-drqv2-48px-b32-anneal10k-fp32-avx2-seed4", "drqv2", 4)
     assert d4.curve[:7] == k2.curve
-    assert judge(
-        check, [*randoms, replace(k2, closed_loop_return=0.0, shuffled_return=0.0)], best_constant
-    ) == [
+    assert judge(check, [*randoms, k2], best_constant) == [
         "drqv2 seed 4: mean of the last 2 eval returns 202.7 < threshold 240",
         "drqv2: 0 of 1 seeds reached its threshold; at least 1 must",
     ]
