@@ -1,7 +1,9 @@
 """docs/images/learning-check-curves.png: the learning check's recorded runs at its budget since
-2026-12-24 (docs/learning-check.md "The budget since 2026-12-24"), eval return against env frames,
-from the CSVs in docs/learning-check/. Measured data only; run `python scripts/plot_learning_check.py`
-after adding runs."""
+2026-12-24 (docs/learning-check.md "The budget since 2026-12-24"), and
+docs/images/learning-check-longer.png: the runs at longer budgets than the check's (runs D1, D4, D4a, S4,
+"Twice DrQ-v2's budget on these cores" and after), eval return against env frames, from the CSVs in
+docs/learning-check/. Measured data only; run `python scripts/plot_learning_check.py` after adding
+runs."""
 
 from __future__ import annotations
 
@@ -18,6 +20,7 @@ from shiftnorm.learn_check_store import read_curve
 
 DATA = Path(__file__).resolve().parents[1] / "docs" / "learning-check"
 OUT = DATA.parent / "images" / "learning-check-curves.png"
+OUT_LONGER = DATA.parent / "images" / "learning-check-longer.png"
 THRESHOLDS = load_check_config(CONF_DIR / "learn_check.yaml")["thresholds"]
 BEST_CONSTANT = 175  # measured per seed by the command: 173.9-175.3 (docs/learning-check.md)
 STYLES = {1: "-", 2: "--", 3: "-.", 4: ":", 5: (0, (5, 1))}
@@ -71,11 +74,51 @@ CONTROLS = {
     ]
 }
 RANDOM = ("random-Z-fp32-seed2.csv", "random policy, seed 2")
+# the runs at longer budgets (docs/learning-check.md "Twice DrQ-v2's budget" and after):
+# (curve, label, colour, line style)
+LONGER_RUNS = [
+    ("candidate-D1-drqv2-48px-b32-anneal10k-120k-fp32-avx2-seed1.csv", "D1: DrQ-v2, 120k, seed 1", "C0", "-"),
+    ("candidate-D4-drqv2-48px-b32-anneal10k-120k-fp32-avx2-seed4.csv", "D4: DrQ-v2, 120k, seed 4", "C0", ":"),
+    (
+        "control-D4a-action_shuffle-drqv2-48px-b32-anneal10k-120k-fp32-avx2-seed4.csv",
+        "D4a: DrQ-v2's action_shuffle, 120k, seed 4",
+        "C2",
+        ":",
+    ),
+]
+RANDOMS_LONGER = {1: "random-M0-fp32-avx2-seed1.csv", 4: "random-Z-fp32-seed4.csv"}
+# the best of 100 untrained feedback laws on any of seeds 2, 4, 5 (docs/learning-check.md, run R4a)
+BEST_UNTRAINED_LAW = 234.8
 
 
 def eval_curve(name: str) -> tuple[list[int], list[float]]:
     frames, returns = zip(*read_curve(DATA / name), strict=True)
     return list(frames), list(returns)
+
+
+def plot_longer_budgets() -> None:
+    """The runs past the check's budget, all at its sizes but for task.num_train_frames."""
+    fig, ax = plt.subplots(figsize=(9, 4.2))
+    for name, label, color, style in LONGER_RUNS:
+        ax.plot(*eval_curve(name), color=color, ls=style, marker="o", ms=3, label=label)
+    for seed, name in RANDOMS_LONGER.items():
+        ax.plot(*eval_curve(name), color="0.6", lw=1, ls=STYLES[seed], label=f"random policy, seed {seed}")
+    for value, label, style in (
+        (THRESHOLDS["drqv2"], f"the check's threshold {THRESHOLDS['drqv2']}", "-."),
+        (BEST_CONSTANT, f"best constant action ~{BEST_CONSTANT}", (0, (1, 3))),
+        (BEST_UNTRAINED_LAW, f"best untrained feedback law of seeds 2, 4, 5: {BEST_UNTRAINED_LAW}", "--"),
+    ):
+        ax.axhline(value, color="k", lw=0.8, ls=style, label=label)
+    ax.set_xlabel("env frames")
+    ax.set_ylabel("eval return (10 episodes)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))
+    ax.set_title(
+        "Longer budgets than the check's, cartpole_swingup (48x48, batch 32, fp32, AVX2-only CPU)", fontsize=9
+    )
+    fig.tight_layout()
+    fig.savefig(OUT_LONGER, dpi=110)
+    print(f"wrote {OUT_LONGER}")
 
 
 def main() -> None:
@@ -112,6 +155,7 @@ def main() -> None:
     OUT.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(OUT, dpi=110)
     print(f"wrote {OUT}")
+    plot_longer_budgets()
 
 
 if __name__ == "__main__":

@@ -32,6 +32,7 @@ from shiftnorm.learn_check import (
     train_command,
 )
 from shiftnorm.learn_check_baselines import best_constant_action_return, saturated_push_return
+from shiftnorm.learn_check_rates import healthy_failure_rate
 from shiftnorm.learn_check_store import read_curve, write_curve
 from tests.conftest import CHEAP_PIXELS, seed_mlflow_store
 
@@ -459,6 +460,37 @@ def test_at_twice_drqv2s_budget_seed_4_scores_above_every_untrained_law_and_acti
         "control action_shuffle seed 4: mean of the last 2 eval returns 246.8 >= drqv2's threshold 240; "
         "the check cannot tell this broken build from a healthy one"
     ]
+
+
+def test_at_twice_drqv2s_budget_seed_1_falls_back_below_the_threshold_so_one_of_two_seeds_passes() -> None:
+    """DrQ-v2 at 120k frames on seed 1 (D1, docs/learning-check.md "DrQ-v2's seed 1 at 120k frames"):
+    P1 continued, it peaks at 223.7 (80k frames), below the best untrained law of seeds 2, 4 and 5,
+    and ends at 132.0. Judged with D4 at 240: one of the two seeds passes, and from that record the
+    rule "1 of 5" would fail a healthy build 3/28 of the time, over the 5% bound."""
+    check = {**CHECK, "thresholds": {"drqv2": 240}, "min_gain_over_shuffled_order": 30}
+    best_constant = {1: 175.3, 4: 174.5}
+    randoms = [_recorded(name, "random", seed) for name, seed in RANDOMS]
+    d1 = _recorded("candidate-D1-drqv2-48px-b32-anneal10k-120k-fp32-avx2-seed1", "drqv2", 1)
+    d4 = _recorded("candidate-D4-drqv2-48px-b32-anneal10k-120k-fp32-avx2-seed4", "drqv2", 4)
+    d4 = replace(d4, closed_loop_return=246.6, shuffled_return=79.8)  # as the command measured them
+    p1 = _recorded("candidate-P1-drqv2-48px-b32-anneal10k-fp32-avx2-seed1", "drqv2", 1)
+    assert d1.curve[:7] == p1.curve  # D1 is P1 continued, to the printed digit
+    assert round(d1.score(2), 1) == 132.0
+    assert max(value for _, value in d1.curve) < 234.8  # never above the best untrained law
+    # alone, D1 fails 240 (beside the best constant action) as it fails the shipped 150 (beside the push)
+    for threshold, to_beat in ((150, SATURATED_PUSH), (240, best_constant)):
+        alone = {**check, "thresholds": {"drqv2": threshold}}
+        assert judge(alone, [*randoms, d1], to_beat) == [
+            f"drqv2 seed 1: mean of the last 2 eval returns 132.0 < threshold {threshold}",
+            "drqv2: 0 of 1 seeds reached its threshold; at least 1 must",
+        ]
+    # with D4, "1 of n" passes and "every seed" does not
+    assert judge(check, [*randoms, d1, d4], best_constant) == []
+    assert judge({**check, "min_passing_seeds": None}, [*randoms, d1, d4], best_constant) == [
+        "drqv2 seed 1: mean of the last 2 eval returns 132.0 < threshold 240"
+    ]
+    # 1 pass of 2 recorded: P(0 of 5 pass) = E[(1 - p)^5], p ~ Beta(2, 2) = 6 B(2, 7) = 6 * 1! 6! / 8! = 3/28
+    assert healthy_failure_rate(5, 1, passed=1, runs=2) == pytest.approx(3 / 28)
 
 
 @pytest.mark.parametrize(
