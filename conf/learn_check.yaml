@@ -99,7 +99,8 @@ recorded_runs:
 # On seed 5 actor_sign fell to 11.3 (R5d): caught, so every control has run on seeds 2, 4 and 5.
 # At 1 thread action_shuffle passes seed 5 again, 169.1 (T5a; not counted): not one rounding's pass.
 # At 120k frames (runs D4, D4a, 2026-12-25; not this budget) DrQ-v2's seed 4 scored 246.8 and its
-# action_shuffle build 74.9: one seed where a longer budget on these cores separates the two.
+# action_shuffle build 74.9: one seed where a longer budget on these cores separates the two; on
+# seed 1 (D1) DrQ-v2 fell from 223.7 (80k) to 132.0, so one of two seeds (docs/learning-check.md).
 # At the budget before (batch 64, ShiftNorm 20k frames), all caught: DrQ-v2, seed 1, fast mode
 # (2026-12-21): blind 74.8, action one step off 74.8, reward_shuffle 74.7; ShiftNorm, seed 2, fp32
 # (2026-12-22): blind 74.4, reward_shuffle 74.4, action_shuffle 75.2 (Z15), actor_sign 37.1 (Z16).

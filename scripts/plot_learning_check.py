@@ -85,6 +85,12 @@ LONGER_RUNS = [
         "C2",
         ":",
     ),
+    (
+        "candidate-S4-shiftnorm-48px-b32-60k-fp32-avx2-seed4.csv",
+        "S4: ShiftNorm, 60k (Table 3's noise), seed 4",
+        "C1",
+        ":",
+    ),
 ]
 RANDOMS_LONGER = {1: "random-M0-fp32-avx2-seed1.csv", 4: "random-Z-fp32-seed4.csv"}
 # the best of 100 untrained feedback laws on any of seeds 2, 4, 5 (docs/learning-check.md, run R4a)

@@ -493,6 +493,28 @@ def test_at_twice_drqv2s_budget_seed_1_falls_back_below_the_threshold_so_one_of_
     assert healthy_failure_rate(5, 1, passed=1, runs=2) == pytest.approx(3 / 28)
 
 
+def test_shiftnorm_at_drqv2s_budget_on_seed_4_passes_at_150_but_not_above_the_best_constant() -> None:
+    """ShiftNorm at 60k frames on seed 4 (S4, docs/learning-check.md "ShiftNorm at DrQ-v2's budget"):
+    M4 continued, it peaks at 212.9 and scores 171.1, a pass at the shipped 150 (order gain +82.8)
+    and below seed 4's best constant action (174.5); paired with DrQ-v2's K2 at the same budget, -31.6."""
+    randoms = [_recorded(name, "random", seed) for name, seed in RANDOMS]
+    s4 = _recorded("candidate-S4-shiftnorm-48px-b32-60k-fp32-avx2-seed4", "shiftnorm", 4)
+    s4 = replace(s4, closed_loop_return=182.1, shuffled_return=99.3)  # as the command measured them
+    m4 = _recorded("candidate-M4-shiftnorm-48px-b32-30k-fp32-avx2-seed4", "shiftnorm", 4)
+    assert s4.curve[:4] == m4.curve  # S4 is M4 continued, to the printed digit
+    assert round(s4.score(2), 1) == 171.1
+    check = {**CHECK, "min_gain_over_shuffled_order": 30}
+    assert judge(check, [*randoms, s4], SATURATED_PUSH) == []
+    # a threshold that beats seed 4's best constant action (174.5) fails S4
+    above_best = {**check, "thresholds": {"shiftnorm": 175}}
+    assert judge(above_best, [*randoms, s4], {4: 174.5}) == [
+        "shiftnorm seed 4: mean of the last 2 eval returns 171.1 < threshold 175",
+        "shiftnorm: 0 of 1 seeds reached its threshold; at least 1 must",
+    ]
+    k2 = _recorded("candidate-K2-drqv2-48px-b32-anneal10k-fp32-avx2-seed4", "drqv2", 4)
+    assert round(s4.score(2) - k2.score(2), 1) == -31.6
+
+
 @pytest.mark.parametrize(
     ("key", "value", "message"),
     [
