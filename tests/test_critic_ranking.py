@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 from scipy import stats
 
 from shiftnorm.envs.dmc import DMCPixels, RenderEffects
@@ -80,3 +81,35 @@ def test_a_branch_return_is_the_discounted_return_of_its_action_then_the_policy(
     assert script.branch_return(
         env, policy, snap, np.ones(1, np.float32), horizon, 0, gamma
     ) != pytest.approx(script.branch_return(env, policy, snap, -np.ones(1, np.float32), horizon, 0, gamma))
+
+
+class _KnownCritic(torch.nn.Module):
+    """An agent whose critic heads are known functions of the action and the encoded frames:
+    Q1(h, a) = 3a + sum(h), Q2(h, a) = a^2 - 2a + sum(h) + 1. It records the mode it was called in."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.modes: list[bool] = []
+
+    def _obs_tensor(self, obs: np.ndarray) -> torch.Tensor:
+        return torch.as_tensor(obs).unsqueeze(0).float()
+
+    def encode_for_acting(self, obs: torch.Tensor) -> torch.Tensor:
+        self.modes.append(self.training)
+        return obs.flatten(1)[:, :2] / 100.0
+
+    def critic(self, h: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        s = h.sum(dim=1, keepdim=True)
+        return 3 * action + s, action**2 - 2 * action + s + 1
+
+
+def test_the_action_gap_is_the_min_of_the_two_heads_at_plus_one_minus_at_minus_one() -> None:
+    # by hand: at a = +1, Q1 = 3 + s and Q2 = s: min = s; at a = -1, Q1 = -3 + s and Q2 = 4 + s:
+    # min = s - 3; the gap is s - (s - 3) = 3, whatever the frames (s cancels). One head alone would
+    # give 6 (Q1) or -4 (Q2), the max of the two 7, the sign flipped -3.
+    agent = _KnownCritic()
+    agent.train(True)
+    obs = np.arange(12, dtype=np.uint8).reshape(3, 2, 2)
+    assert _script().action_gap(agent, obs) == pytest.approx(3.0, abs=1e-6)
+    assert agent.modes == [False]  # the frames are encoded in eval mode (BatchNorm's running stats)
+    assert agent.training  # and the mode is restored after

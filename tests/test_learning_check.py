@@ -515,6 +515,37 @@ def test_shiftnorm_at_drqv2s_budget_on_seed_4_passes_at_150_but_not_above_the_be
     assert round(s4.score(2) - k2.score(2), 1) == -31.6
 
 
+def test_at_twice_drqv2s_budget_seed_2_stays_on_its_plateau_so_one_of_three_seeds_clears_240() -> None:
+    """DrQ-v2 at 120k frames on seed 2 (D2, docs/learning-check.md "DrQ-v2 at 120k frames on seeds 2
+    and 5"): H5 continued, it stays at 150-195 from 30k frames on and scores 177.4, a pass of the
+    shipped rules (order gain +48.6) but below the best untrained law of its own seed (234.8). With
+    D1 and D4 at 240, one of three seeds passes, and "1 of 5" would fail a healthy build 1/6 of the
+    time from that record."""
+    check = {**CHECK, "thresholds": {"drqv2": 240}, "min_gain_over_shuffled_order": 30}
+    best_constant = {1: 175.3, 2: 173.9, 4: 174.5}
+    randoms = [_recorded(name, "random", seed) for name, seed in RANDOMS]
+    d2 = _recorded("candidate-D2-drqv2-48px-b32-anneal10k-120k-fp32-avx2-seed2", "drqv2", 2)
+    d2 = replace(d2, closed_loop_return=161.1, shuffled_return=112.4)  # as the command measured them
+    h5 = _recorded("candidate-H5-drqv2-48px-b32-anneal10k-fp32-avx2-seed2", "drqv2", 2)
+    assert d2.curve[:7] == h5.curve  # D2 is H5 continued, to the printed digit
+    assert round(d2.score(2), 1) == 177.4
+    plateau = [value for frame, value in d2.curve if frame >= 30000]
+    assert 150 < min(plateau) < max(plateau) < 234.8  # from 30k frames on, between 150 and seed 2's best law
+    # alone: a pass of the shipped rules (150, the push to beat, order gain 48.6 >= 30), a fail at 240
+    shipped = {**CHECK, "min_gain_over_shuffled_order": 30}
+    assert judge(shipped, [*randoms, d2], SATURATED_PUSH) == []
+    assert judge(check, [*randoms, d2], best_constant) == [
+        "drqv2 seed 2: mean of the last 2 eval returns 177.4 < threshold 240",
+        "drqv2: 0 of 1 seeds reached its threshold; at least 1 must",
+    ]
+    d1 = _recorded("candidate-D1-drqv2-48px-b32-anneal10k-120k-fp32-avx2-seed1", "drqv2", 1)
+    d4 = _recorded("candidate-D4-drqv2-48px-b32-anneal10k-120k-fp32-avx2-seed4", "drqv2", 4)
+    d4 = replace(d4, closed_loop_return=246.6, shuffled_return=79.8)
+    assert judge(check, [*randoms, d1, d2, d4], best_constant) == []  # "1 of n": D4 alone carries it
+    # 1 pass of 3 recorded: P(0 of 5) = E[(1 - p)^5], p ~ Beta(2, 3) = B(2, 8) / B(2, 3) = (1/72) / (1/12)
+    assert healthy_failure_rate(5, 1, passed=1, runs=3) == pytest.approx(1 / 6)
+
+
 @pytest.mark.parametrize(
     ("key", "value", "message"),
     [
