@@ -98,9 +98,9 @@ recorded_runs:
 # push, 75.3 (R4b, R4c), and actor_sign fell to 16.8 (R4d): every control is caught on seed 4.
 # On seed 5 actor_sign fell to 11.3 (R5d): caught, so every control has run on seeds 2, 4 and 5.
 # At 1 thread action_shuffle passes seed 5 again, 169.1 (T5a; not counted): not one rounding's pass.
-# At 120k frames (runs D4, D4a, 2026-12-25; not this budget) DrQ-v2's seed 4 scored 246.8 and its
-# action_shuffle build 74.9: one seed where a longer budget on these cores separates the two; on
-# seed 1 (D1) DrQ-v2 fell from 223.7 (80k) to 132.0, so one of two seeds (docs/learning-check.md).
+# At 120k frames (runs D1, D2, D4, D4a, D5, 2026-12-25; not this budget) DrQ-v2's seed 4 scored
+# 246.8 and its action_shuffle build 74.9, but seeds 1, 2 and 5 scored 132.0, 177.4 and 168.8, below
+# the untrained laws' best: a longer budget on these cores separates on 1 seed of 4 (docs/learning-check.md).
 # At the budget before (batch 64, ShiftNorm 20k frames), all caught: DrQ-v2, seed 1, fast mode
 # (2026-12-21): blind 74.8, action one step off 74.8, reward_shuffle 74.7; ShiftNorm, seed 2, fp32
 # (2026-12-22): blind 74.4, reward_shuffle 74.4, action_shuffle 75.2 (Z15), actor_sign 37.1 (Z16).
@@ -114,7 +114,8 @@ controls:
   blind:
     agent: shiftnorm
     patch: learn_check_controls/blind-batch-shuffle.patch
-    breaks: each sampled transition's observations are another transition's of the batch (acting sees the pixels)
+    breaks: each sampled transition's observations are another transition's of the batch
+      (acting sees the pixels)
   action_shuffle:
     agent: shiftnorm
     patch: learn_check_controls/action-batch-shuffle.patch

@@ -1,7 +1,7 @@
 """docs/images/learning-check-curves.png: the learning check's recorded runs at its budget since
 2026-12-24 (docs/learning-check.md "The budget since 2026-12-24"), and
-docs/images/learning-check-longer.png: the runs at longer budgets than the check's (runs D1, D4, D4a, S4,
-"Twice DrQ-v2's budget on these cores" and after), eval return against env frames, from the CSVs in
+docs/images/learning-check-longer.png: the runs at longer budgets than the check's (runs D1, D2, D4, D5, D4a,
+S4, "Twice DrQ-v2's budget on these cores" and after), eval return against env frames, from the CSVs in
 docs/learning-check/. Measured data only; run `python scripts/plot_learning_check.py` after adding
 runs."""
 
@@ -77,8 +77,14 @@ RANDOM = ("random-Z-fp32-seed2.csv", "random policy, seed 2")
 # the runs at longer budgets (docs/learning-check.md "Twice DrQ-v2's budget" and after):
 # (curve, label, colour, line style)
 LONGER_RUNS = [
-    ("candidate-D1-drqv2-48px-b32-anneal10k-120k-fp32-avx2-seed1.csv", "D1: DrQ-v2, 120k, seed 1", "C0", "-"),
-    ("candidate-D4-drqv2-48px-b32-anneal10k-120k-fp32-avx2-seed4.csv", "D4: DrQ-v2, 120k, seed 4", "C0", ":"),
+    (
+        f"candidate-D{s}-drqv2-48px-b32-anneal10k-120k-fp32-avx2-seed{s}.csv",
+        f"D{s}: DrQ-v2, 120k, seed {s}",
+        "C0",
+        STYLES[s],
+    )
+    for s in (1, 2, 4, 5)
+] + [
     (
         "control-D4a-action_shuffle-drqv2-48px-b32-anneal10k-120k-fp32-avx2-seed4.csv",
         "D4a: DrQ-v2's action_shuffle, 120k, seed 4",
@@ -92,8 +98,8 @@ LONGER_RUNS = [
         ":",
     ),
 ]
-RANDOMS_LONGER = {1: "random-M0-fp32-avx2-seed1.csv", 4: "random-Z-fp32-seed4.csv"}
-# the best of 100 untrained feedback laws on any of seeds 2, 4, 5 (docs/learning-check.md, run R4a)
+RANDOMS_LONGER = {1: "random-M0-fp32-avx2-seed1.csv"} | {s: f"random-Z-fp32-seed{s}.csv" for s in (2, 4, 5)}
+# the best of 100 untrained feedback laws on any of seeds 1-5 (docs/learning-check.md, run R4a and F13)
 BEST_UNTRAINED_LAW = 234.8
 
 
@@ -112,7 +118,7 @@ def plot_longer_budgets() -> None:
     for value, label, style in (
         (THRESHOLDS["drqv2"], f"the check's threshold {THRESHOLDS['drqv2']}", "-."),
         (BEST_CONSTANT, f"best constant action ~{BEST_CONSTANT}", (0, (1, 3))),
-        (BEST_UNTRAINED_LAW, f"best untrained feedback law of seeds 2, 4, 5: {BEST_UNTRAINED_LAW}", "--"),
+        (BEST_UNTRAINED_LAW, f"best untrained feedback law of seeds 1-5: {BEST_UNTRAINED_LAW}", "--"),
     ):
         ax.axhline(value, color="k", lw=0.8, ls=style, label=label)
     ax.set_xlabel("env frames")

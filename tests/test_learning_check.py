@@ -546,6 +546,45 @@ def test_at_twice_drqv2s_budget_seed_2_stays_on_its_plateau_so_one_of_three_seed
     assert healthy_failure_rate(5, 1, passed=1, runs=3) == pytest.approx(1 / 6)
 
 
+def test_at_twice_drqv2s_budget_seed_5_ends_below_its_best_constant_so_one_of_four_seeds_clears_240() -> None:
+    """DrQ-v2 at 120k frames on seed 5 (D5, docs/learning-check.md "DrQ-v2 at 120k frames on seeds 2
+    and 5"): P5 continued, it scores 168.8 (order gain +57.9), below seed 5's best constant action
+    (174.5). With D1, D2 and D4 at 240, one of four seeds passes, and "1 of 5" would fail a healthy
+    build 2/9 of the time from that record; at the shipped 150, three of the four pass."""
+    check = {**CHECK, "thresholds": {"drqv2": 240}, "min_gain_over_shuffled_order": 30}
+    best_constant = {1: 175.3, 2: 173.9, 4: 174.5, 5: 174.5}
+    randoms = [_recorded(name, "random", seed) for name, seed in RANDOMS]
+    d5 = _recorded("candidate-D5-drqv2-48px-b32-anneal10k-120k-fp32-avx2-seed5", "drqv2", 5)
+    d5 = replace(d5, closed_loop_return=164.3, shuffled_return=106.4)  # as the command measured them
+    p5 = _recorded("candidate-P5-drqv2-48px-b32-anneal10k-fp32-avx2-seed5", "drqv2", 5)
+    assert d5.curve[:7] == p5.curve  # D5 is P5 continued, to the printed digit
+    assert round(d5.score(2), 1) == 168.8 < best_constant[5]
+    # alone, beside seed 5's best constant action, it fails any threshold that beats that action
+    above_best = {**check, "thresholds": {"drqv2": 175}}
+    assert judge(above_best, [*randoms, d5], best_constant) == [
+        "drqv2 seed 5: mean of the last 2 eval returns 168.8 < threshold 175",
+        "drqv2: 0 of 1 seeds reached its threshold; at least 1 must",
+    ]
+    d1 = _recorded("candidate-D1-drqv2-48px-b32-anneal10k-120k-fp32-avx2-seed1", "drqv2", 1)
+    d2 = _recorded("candidate-D2-drqv2-48px-b32-anneal10k-120k-fp32-avx2-seed2", "drqv2", 2)
+    d2 = replace(d2, closed_loop_return=161.1, shuffled_return=112.4)
+    d4 = _recorded("candidate-D4-drqv2-48px-b32-anneal10k-120k-fp32-avx2-seed4", "drqv2", 4)
+    d4 = replace(d4, closed_loop_return=246.6, shuffled_return=79.8)
+    at_120k = [d1, d2, d4, d5]
+    assert [round(r.score(2), 1) for r in at_120k] == [132.0, 177.4, 246.8, 168.8]
+    # at 240, "2 of n" fails: only D4 passes
+    assert judge({**check, "min_passing_seeds": 2}, [*randoms, *at_120k], best_constant)[-1] == (
+        "drqv2: 1 of 4 seeds reached its threshold; at least 2 must"
+    )
+    # at the shipped 150 (the push to beat), three of the four pass: D1 alone fails
+    shipped = {**CHECK, "min_gain_over_shuffled_order": 30}
+    assert judge({**shipped, "min_passing_seeds": None}, [*randoms, *at_120k], SATURATED_PUSH) == [
+        "drqv2 seed 1: mean of the last 2 eval returns 132.0 < threshold 150"
+    ]
+    # 1 pass of 4 recorded: P(0 of 5) = E[(1 - p)^5], p ~ Beta(2, 4) = B(2, 9) / B(2, 4) = (1/90) / (1/20)
+    assert healthy_failure_rate(5, 1, passed=1, runs=4) == pytest.approx(2 / 9)
+
+
 @pytest.mark.parametrize(
     ("key", "value", "message"),
     [
