@@ -515,6 +515,17 @@ def test_shiftnorm_at_drqv2s_budget_on_seed_4_passes_at_150_but_not_above_the_be
     assert round(s4.score(2) - k2.score(2), 1) == -31.6
 
 
+# DrQ-v2 at 120k frames (runs D1, D2, D4, D5): seed -> the order test's (closed loop, own actions
+# shuffled) as the command measured them (None: not run, below the threshold)
+AT_120K_ORDER = {1: None, 2: (161.1, 112.4), 4: (246.6, 79.8), 5: (164.3, 106.4)}
+
+
+def _drqv2_at_120k(seed: int) -> RunResult:
+    run = _recorded(f"candidate-D{seed}-drqv2-48px-b32-anneal10k-120k-fp32-avx2-seed{seed}", "drqv2", seed)
+    order = AT_120K_ORDER[seed]
+    return run if order is None else replace(run, closed_loop_return=order[0], shuffled_return=order[1])
+
+
 def test_at_twice_drqv2s_budget_seed_2_stays_on_its_plateau_so_one_of_three_seeds_clears_240() -> None:
     """DrQ-v2 at 120k frames on seed 2 (D2, docs/learning-check.md "DrQ-v2 at 120k frames on seeds 2
     and 5"): H5 continued, it stays at 150-195 from 30k frames on and scores 177.4, a pass of the
@@ -524,8 +535,7 @@ def test_at_twice_drqv2s_budget_seed_2_stays_on_its_plateau_so_one_of_three_seed
     check = {**CHECK, "thresholds": {"drqv2": 240}, "min_gain_over_shuffled_order": 30}
     best_constant = {1: 175.3, 2: 173.9, 4: 174.5}
     randoms = [_recorded(name, "random", seed) for name, seed in RANDOMS]
-    d2 = _recorded("candidate-D2-drqv2-48px-b32-anneal10k-120k-fp32-avx2-seed2", "drqv2", 2)
-    d2 = replace(d2, closed_loop_return=161.1, shuffled_return=112.4)  # as the command measured them
+    d2 = _drqv2_at_120k(2)
     h5 = _recorded("candidate-H5-drqv2-48px-b32-anneal10k-fp32-avx2-seed2", "drqv2", 2)
     assert d2.curve[:7] == h5.curve  # D2 is H5 continued, to the printed digit
     assert round(d2.score(2), 1) == 177.4
@@ -538,9 +548,7 @@ def test_at_twice_drqv2s_budget_seed_2_stays_on_its_plateau_so_one_of_three_seed
         "drqv2 seed 2: mean of the last 2 eval returns 177.4 < threshold 240",
         "drqv2: 0 of 1 seeds reached its threshold; at least 1 must",
     ]
-    d1 = _recorded("candidate-D1-drqv2-48px-b32-anneal10k-120k-fp32-avx2-seed1", "drqv2", 1)
-    d4 = _recorded("candidate-D4-drqv2-48px-b32-anneal10k-120k-fp32-avx2-seed4", "drqv2", 4)
-    d4 = replace(d4, closed_loop_return=246.6, shuffled_return=79.8)
+    d1, d4 = _drqv2_at_120k(1), _drqv2_at_120k(4)
     assert judge(check, [*randoms, d1, d2, d4], best_constant) == []  # "1 of n": D4 alone carries it
     # 1 pass of 3 recorded: P(0 of 5) = E[(1 - p)^5], p ~ Beta(2, 3) = B(2, 8) / B(2, 3) = (1/72) / (1/12)
     assert healthy_failure_rate(5, 1, passed=1, runs=3) == pytest.approx(1 / 6)
@@ -554,8 +562,7 @@ def test_at_twice_drqv2s_budget_seed_5_ends_below_its_best_constant_so_one_of_fo
     check = {**CHECK, "thresholds": {"drqv2": 240}, "min_gain_over_shuffled_order": 30}
     best_constant = {1: 175.3, 2: 173.9, 4: 174.5, 5: 174.5}
     randoms = [_recorded(name, "random", seed) for name, seed in RANDOMS]
-    d5 = _recorded("candidate-D5-drqv2-48px-b32-anneal10k-120k-fp32-avx2-seed5", "drqv2", 5)
-    d5 = replace(d5, closed_loop_return=164.3, shuffled_return=106.4)  # as the command measured them
+    d5 = _drqv2_at_120k(5)
     p5 = _recorded("candidate-P5-drqv2-48px-b32-anneal10k-fp32-avx2-seed5", "drqv2", 5)
     assert d5.curve[:7] == p5.curve  # D5 is P5 continued, to the printed digit
     assert round(d5.score(2), 1) == 168.8 < best_constant[5]
@@ -565,12 +572,7 @@ def test_at_twice_drqv2s_budget_seed_5_ends_below_its_best_constant_so_one_of_fo
         "drqv2 seed 5: mean of the last 2 eval returns 168.8 < threshold 175",
         "drqv2: 0 of 1 seeds reached its threshold; at least 1 must",
     ]
-    d1 = _recorded("candidate-D1-drqv2-48px-b32-anneal10k-120k-fp32-avx2-seed1", "drqv2", 1)
-    d2 = _recorded("candidate-D2-drqv2-48px-b32-anneal10k-120k-fp32-avx2-seed2", "drqv2", 2)
-    d2 = replace(d2, closed_loop_return=161.1, shuffled_return=112.4)
-    d4 = _recorded("candidate-D4-drqv2-48px-b32-anneal10k-120k-fp32-avx2-seed4", "drqv2", 4)
-    d4 = replace(d4, closed_loop_return=246.6, shuffled_return=79.8)
-    at_120k = [d1, d2, d4, d5]
+    at_120k = [_drqv2_at_120k(seed) for seed in (1, 2, 4, 5)]
     assert [round(r.score(2), 1) for r in at_120k] == [132.0, 177.4, 246.8, 168.8]
     # at 240, "2 of n" fails: only D4 passes
     assert judge({**check, "min_passing_seeds": 2}, [*randoms, *at_120k], best_constant)[-1] == (
