@@ -216,6 +216,8 @@ def test_a_written_curve_reads_back_and_a_calibration_file_gives_its_eval_rows(t
 
 # the saturated push (+-1) on seeds 1-5 over 10 evaluation episodes, as the command measured it
 SATURATED_PUSH = {1: 74.9, 2: 75.3, 3: 75.2, 4: 74.9, 5: 75.1}
+# the best of the constant actions on seeds 1-5, as the command measured it (docs/learning-check.md)
+BEST_CONSTANT = {1: 175.3, 2: 173.9, 3: 174.0, 4: 174.5, 5: 174.5}
 RANDOMS = [("random-M0-fp32-avx2-seed1", 1)] + [(f"random-Z-fp32-seed{s}", s) for s in (2, 3, 4, 5)]
 
 
@@ -430,6 +432,17 @@ def test_on_seed_4_the_shipped_rules_catch_all_four_controls() -> None:
     assert judge(CHECK, [*randoms, controls[-1]], SATURATED_PUSH) == []
 
 
+# DrQ-v2 at 120k frames (runs D1, D2, D4, D5): seed -> the order test's (closed loop, own actions
+# shuffled) as the command measured them (None: not run, below the threshold)
+AT_120K_ORDER = {1: None, 2: (161.1, 112.4), 4: (246.6, 79.8), 5: (164.3, 106.4)}
+
+
+def _drqv2_at_120k(seed: int) -> RunResult:
+    run = _recorded(f"candidate-D{seed}-drqv2-48px-b32-anneal10k-120k-fp32-avx2-seed{seed}", "drqv2", seed)
+    order = AT_120K_ORDER[seed]
+    return run if order is None else replace(run, closed_loop_return=order[0], shuffled_return=order[1])
+
+
 def test_at_twice_drqv2s_budget_seed_4_scores_above_every_untrained_law_and_action_shuffle_does_not() -> None:
     """DrQ-v2 at 120k frames on seed 4 (D4, docs/learning-check.md "Twice DrQ-v2's budget on these
     cores") and the action_shuffle build of DrQ-v2 at the same budget and seed (D4a). Judged at a
@@ -437,26 +450,24 @@ def test_at_twice_drqv2s_budget_seed_4_scores_above_every_untrained_law_and_acti
     the best constant action (174.5 on seed 4) to beat and the order test on: D4 passes, D4a is
     caught. At the shipped 60k frames the same seed's run (K2) scores 202.7, which fails there."""
     check = {**CHECK, "thresholds": {"drqv2": 240}, "min_gain_over_shuffled_order": 30}
-    best_constant = {4: 174.5}
     randoms = [_recorded(name, "random", seed) for name, seed in RANDOMS]
-    d4 = _recorded("candidate-D4-drqv2-48px-b32-anneal10k-120k-fp32-avx2-seed4", "drqv2", 4)
-    d4 = replace(d4, closed_loop_return=246.6, shuffled_return=79.8)  # as the command measured them
+    d4 = _drqv2_at_120k(4)
     d4a = _recorded(
         "control-D4a-action_shuffle-drqv2-48px-b32-anneal10k-120k-fp32-avx2-seed4", "action_shuffle", 4
     )
     d4a = replace(d4a, control_of="drqv2")
     assert round(d4.score(2), 1) == 246.8 and round(d4a.score(2), 1) == 74.9
-    assert judge(check, [*randoms, d4, d4a], best_constant) == []
+    assert judge(check, [*randoms, d4, d4a], BEST_CONSTANT) == []
     # D4's first 60k frames are K2's curve, to the printed digit: K2 is D4 stopped at 60k frames
     k2 = _recorded("candidate-K2-drqv2-48px-b32-anneal10k-fp32-avx2-seed4", "drqv2", 4)
     assert d4.curve[:7] == k2.curve
-    assert judge(check, [*randoms, k2], best_constant) == [
+    assert judge(check, [*randoms, k2], BEST_CONSTANT) == [
         "drqv2 seed 4: mean of the last 2 eval returns 202.7 < threshold 240",
         "drqv2: 0 of 1 seeds reached its threshold; at least 1 must",
     ]
     # the control would be caught only if it stays below the threshold: a D4a that scored as D4 does fails
     as_healthy = replace(d4a, curve=d4.curve)
-    assert judge(check, [*randoms, d4, as_healthy], best_constant) == [
+    assert judge(check, [*randoms, d4, as_healthy], BEST_CONSTANT) == [
         "control action_shuffle seed 4: mean of the last 2 eval returns 246.8 >= drqv2's threshold 240; "
         "the check cannot tell this broken build from a healthy one"
     ]
@@ -468,25 +479,23 @@ def test_at_twice_drqv2s_budget_seed_1_falls_back_below_the_threshold_so_one_of_
     and ends at 132.0. Judged with D4 at 240: one of the two seeds passes, and from that record the
     rule "1 of 5" would fail a healthy build 3/28 of the time, over the 5% bound."""
     check = {**CHECK, "thresholds": {"drqv2": 240}, "min_gain_over_shuffled_order": 30}
-    best_constant = {1: 175.3, 4: 174.5}
     randoms = [_recorded(name, "random", seed) for name, seed in RANDOMS]
-    d1 = _recorded("candidate-D1-drqv2-48px-b32-anneal10k-120k-fp32-avx2-seed1", "drqv2", 1)
-    d4 = _recorded("candidate-D4-drqv2-48px-b32-anneal10k-120k-fp32-avx2-seed4", "drqv2", 4)
-    d4 = replace(d4, closed_loop_return=246.6, shuffled_return=79.8)  # as the command measured them
+    d1 = _drqv2_at_120k(1)
+    d4 = _drqv2_at_120k(4)
     p1 = _recorded("candidate-P1-drqv2-48px-b32-anneal10k-fp32-avx2-seed1", "drqv2", 1)
     assert d1.curve[:7] == p1.curve  # D1 is P1 continued, to the printed digit
     assert round(d1.score(2), 1) == 132.0
     assert max(value for _, value in d1.curve) < 234.8  # never above the best untrained law
     # alone, D1 fails 240 (beside the best constant action) as it fails the shipped 150 (beside the push)
-    for threshold, to_beat in ((150, SATURATED_PUSH), (240, best_constant)):
+    for threshold, to_beat in ((150, SATURATED_PUSH), (240, BEST_CONSTANT)):
         alone = {**check, "thresholds": {"drqv2": threshold}}
         assert judge(alone, [*randoms, d1], to_beat) == [
             f"drqv2 seed 1: mean of the last 2 eval returns 132.0 < threshold {threshold}",
             "drqv2: 0 of 1 seeds reached its threshold; at least 1 must",
         ]
     # with D4, "1 of n" passes and "every seed" does not
-    assert judge(check, [*randoms, d1, d4], best_constant) == []
-    assert judge({**check, "min_passing_seeds": None}, [*randoms, d1, d4], best_constant) == [
+    assert judge(check, [*randoms, d1, d4], BEST_CONSTANT) == []
+    assert judge({**check, "min_passing_seeds": None}, [*randoms, d1, d4], BEST_CONSTANT) == [
         "drqv2 seed 1: mean of the last 2 eval returns 132.0 < threshold 240"
     ]
     # 1 pass of 2 recorded: P(0 of 5 pass) = E[(1 - p)^5], p ~ Beta(2, 2) = 6 B(2, 7) = 6 * 1! 6! / 8! = 3/28
@@ -507,23 +516,12 @@ def test_shiftnorm_at_drqv2s_budget_on_seed_4_passes_at_150_but_not_above_the_be
     assert judge(check, [*randoms, s4], SATURATED_PUSH) == []
     # a threshold that beats seed 4's best constant action (174.5) fails S4
     above_best = {**check, "thresholds": {"shiftnorm": 175}}
-    assert judge(above_best, [*randoms, s4], {4: 174.5}) == [
+    assert judge(above_best, [*randoms, s4], BEST_CONSTANT) == [
         "shiftnorm seed 4: mean of the last 2 eval returns 171.1 < threshold 175",
         "shiftnorm: 0 of 1 seeds reached its threshold; at least 1 must",
     ]
     k2 = _recorded("candidate-K2-drqv2-48px-b32-anneal10k-fp32-avx2-seed4", "drqv2", 4)
     assert round(s4.score(2) - k2.score(2), 1) == -31.6
-
-
-# DrQ-v2 at 120k frames (runs D1, D2, D4, D5): seed -> the order test's (closed loop, own actions
-# shuffled) as the command measured them (None: not run, below the threshold)
-AT_120K_ORDER = {1: None, 2: (161.1, 112.4), 4: (246.6, 79.8), 5: (164.3, 106.4)}
-
-
-def _drqv2_at_120k(seed: int) -> RunResult:
-    run = _recorded(f"candidate-D{seed}-drqv2-48px-b32-anneal10k-120k-fp32-avx2-seed{seed}", "drqv2", seed)
-    order = AT_120K_ORDER[seed]
-    return run if order is None else replace(run, closed_loop_return=order[0], shuffled_return=order[1])
 
 
 def test_at_twice_drqv2s_budget_seed_2_stays_on_its_plateau_so_one_of_three_seeds_clears_240() -> None:
@@ -533,7 +531,6 @@ def test_at_twice_drqv2s_budget_seed_2_stays_on_its_plateau_so_one_of_three_seed
     D1 and D4 at 240, one of three seeds passes, and "1 of 5" would fail a healthy build 1/6 of the
     time from that record."""
     check = {**CHECK, "thresholds": {"drqv2": 240}, "min_gain_over_shuffled_order": 30}
-    best_constant = {1: 175.3, 2: 173.9, 4: 174.5}
     randoms = [_recorded(name, "random", seed) for name, seed in RANDOMS]
     d2 = _drqv2_at_120k(2)
     h5 = _recorded("candidate-H5-drqv2-48px-b32-anneal10k-fp32-avx2-seed2", "drqv2", 2)
@@ -544,12 +541,12 @@ def test_at_twice_drqv2s_budget_seed_2_stays_on_its_plateau_so_one_of_three_seed
     # alone: a pass of the shipped rules (150, the push to beat, order gain 48.6 >= 30), a fail at 240
     shipped = {**CHECK, "min_gain_over_shuffled_order": 30}
     assert judge(shipped, [*randoms, d2], SATURATED_PUSH) == []
-    assert judge(check, [*randoms, d2], best_constant) == [
+    assert judge(check, [*randoms, d2], BEST_CONSTANT) == [
         "drqv2 seed 2: mean of the last 2 eval returns 177.4 < threshold 240",
         "drqv2: 0 of 1 seeds reached its threshold; at least 1 must",
     ]
     d1, d4 = _drqv2_at_120k(1), _drqv2_at_120k(4)
-    assert judge(check, [*randoms, d1, d2, d4], best_constant) == []  # "1 of n": D4 alone carries it
+    assert judge(check, [*randoms, d1, d2, d4], BEST_CONSTANT) == []  # "1 of n": D4 alone carries it
     # 1 pass of 3 recorded: P(0 of 5) = E[(1 - p)^5], p ~ Beta(2, 3) = B(2, 8) / B(2, 3) = (1/72) / (1/12)
     assert healthy_failure_rate(5, 1, passed=1, runs=3) == pytest.approx(1 / 6)
 
@@ -560,22 +557,21 @@ def test_at_twice_drqv2s_budget_seed_5_ends_below_its_best_constant_so_one_of_fo
     (174.5). With D1, D2 and D4 at 240, one of four seeds passes, and "1 of 5" would fail a healthy
     build 2/9 of the time from that record; at the shipped 150, three of the four pass."""
     check = {**CHECK, "thresholds": {"drqv2": 240}, "min_gain_over_shuffled_order": 30}
-    best_constant = {1: 175.3, 2: 173.9, 4: 174.5, 5: 174.5}
     randoms = [_recorded(name, "random", seed) for name, seed in RANDOMS]
     d5 = _drqv2_at_120k(5)
     p5 = _recorded("candidate-P5-drqv2-48px-b32-anneal10k-fp32-avx2-seed5", "drqv2", 5)
     assert d5.curve[:7] == p5.curve  # D5 is P5 continued, to the printed digit
-    assert round(d5.score(2), 1) == 168.8 < best_constant[5]
+    assert round(d5.score(2), 1) == 168.8 < BEST_CONSTANT[5]
     # alone, beside seed 5's best constant action, it fails any threshold that beats that action
     above_best = {**check, "thresholds": {"drqv2": 175}}
-    assert judge(above_best, [*randoms, d5], best_constant) == [
+    assert judge(above_best, [*randoms, d5], BEST_CONSTANT) == [
         "drqv2 seed 5: mean of the last 2 eval returns 168.8 < threshold 175",
         "drqv2: 0 of 1 seeds reached its threshold; at least 1 must",
     ]
     at_120k = [_drqv2_at_120k(seed) for seed in (1, 2, 4, 5)]
     assert [round(r.score(2), 1) for r in at_120k] == [132.0, 177.4, 246.8, 168.8]
     # at 240, "2 of n" fails: only D4 passes
-    assert judge({**check, "min_passing_seeds": 2}, [*randoms, *at_120k], best_constant)[-1] == (
+    assert judge({**check, "min_passing_seeds": 2}, [*randoms, *at_120k], BEST_CONSTANT)[-1] == (
         "drqv2: 1 of 4 seeds reached its threshold; at least 2 must"
     )
     # at the shipped 150 (the push to beat), three of the four pass: D1 alone fails
