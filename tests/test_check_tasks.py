@@ -1,4 +1,5 @@
-"""The learning check's own task, reacher_dense, against reacher_easy and the reward written out here."""
+"""The learning check's own tasks, reacher_dense and point_mass_dense, against the suite's tasks
+and the rewards written out here."""
 
 from __future__ import annotations
 

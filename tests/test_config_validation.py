@@ -172,8 +172,8 @@ _HYDRA_COULD_NOT = "Hydra could not compose the config (above); nothing was writ
             "task=not_a_task",
             "Could not find 'task/not_a_task'",
             "task=not_a_task: no such task; choose one of cartpole_swingup, cheetah_run, finger_spin, "
-            "hopper_hop, pendulum_swingup, quadruped_walk, reacher_dense, reacher_easy, walker_run, "
-            "walker_walk (nothing was written)",
+            "hopper_hop, pendulum_swingup, point_mass_dense, quadruped_walk, reacher_dense, reacher_easy, "
+            "walker_run, walker_walk (nothing was written)",
         ),
         ("agent.model.lr=[1", "no viable alternative at input '[1'", _HYDRA_COULD_NOT),
         ("+seed=3", "Could not append to config. An item is already at 'seed'", _HYDRA_COULD_NOT),

@@ -209,8 +209,8 @@ def test_unknown_task_in_constructor_raises():
 
 def test_task_configs_are_the_nine_paper_tasks_and_the_learning_checks_own():
     names = {OmegaConf.load(path).name for path in TASK_FILES}
-    assert len(TASK_FILES) == 10
-    assert names == set(PAPER_TASKS) | {"reacher_dense"}  # src/shiftnorm/envs/check_tasks.py
+    assert len(TASK_FILES) == 11
+    assert names == set(PAPER_TASKS) | {"reacher_dense", "point_mass_dense"}  # envs/check_tasks.py
     for path in TASK_FILES:
         assert OmegaConf.load(path).name == path.stem
 

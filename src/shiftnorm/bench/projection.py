@@ -21,7 +21,7 @@ def project_grid(e2e: dict[str, Any], env: dict[str, Any] | None) -> dict[str, A
     repeat, rendering cost and episode length differ per task) and that acting cost is negligible
     in evaluation; these inputs are all recorded in the result.
     """
-    # the paper's tasks only: conf/task also holds the learning check's own (reacher_dense)
+    # the paper's tasks only: conf/task also holds the learning check's own (reacher_dense, point_mass_dense)
     task_dir = Path(CONF_DIR, "task")
     tasks = {name: int(OmegaConf.load(task_dir / f"{name}.yaml").num_train_frames) for name in PAPER_TASKS}
     cfg = compose_config([])
