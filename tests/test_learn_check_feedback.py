@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from dm_control import suite
 
+from shiftnorm.config.compose import CONF_DIR
 from shiftnorm.learn_check_baselines import constant_action_return, eval_env
 from shiftnorm.learn_check_feedback import (
     FeedbackPolicy,
@@ -78,3 +79,23 @@ def test_no_policies_is_refused_in_one_line(capsys: pytest.CaptureFixture[str]) 
         main(["--policies", "0", "--seeds", "1"])
     assert exit_info.value.code == 2
     assert capsys.readouterr().err.strip() == "error: --policies=0 (allowed: an integer >= 1)"
+
+
+def test_another_check_config_scores_its_task_at_its_action_repeat(tmp_path, capsys) -> None:
+    """``--config``: the task and the action repeat of that config's preset and task (point_mass_dense,
+    8), not the shipped check's (cartpole_swingup, 2)."""
+    config = tmp_path / "check.yaml"
+    shipped = (CONF_DIR / "learn_check.yaml").read_text()
+    config.write_text(shipped.replace("task: cartpole_swingup", "task: point_mass_dense", 1))
+    main(["--config", str(config), "--seeds", "1", "--policies", "1", "--thresholds", "1"])
+    ((closed, _),) = random_feedback_returns("point_mass_dense", 1, 10, 8, 1)
+    first = capsys.readouterr().out.splitlines()[0]
+    assert first.startswith("point_mass_dense seed 1: closed loop:") and first.endswith(f"max {closed:.1f}")
+
+
+def test_a_missing_config_is_refused_in_one_line(tmp_path, capsys) -> None:
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--config", str(tmp_path / "nope.yaml"), "--seeds", "1"])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"error: --config={tmp_path / 'nope.yaml'}: ") and "\n" not in err

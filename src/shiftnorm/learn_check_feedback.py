@@ -18,7 +18,7 @@ on its pixels, would pass them (docs/learning-check.md, "action_shuffle on seeds
 Physics only (nothing renders): the physics observation is more than a policy sees in 48 px frames,
 so this is a reference class, not a model of any broken build.
 
-    python -m shiftnorm.learn_check_feedback --seeds 2 4 5 --policies 100
+    python -m shiftnorm.learn_check_feedback [--config conf/learn_check.yaml] --seeds 2 4 5 --policies 100
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import sys
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -140,6 +141,9 @@ def main(argv: list[str] | None = None) -> None:
     from shiftnorm.learn_check import load_check_config
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument(
+        "--config", type=Path, default=CONF_DIR / "learn_check.yaml", help="the check's config"
+    )
     parser.add_argument("--seeds", type=int, nargs="+", default=None, help="default: the check's seeds")
     parser.add_argument("--policies", type=int, default=100)
     parser.add_argument("--thresholds", type=float, nargs="+", default=None, help="default: the check's")
@@ -147,7 +151,11 @@ def main(argv: list[str] | None = None) -> None:
     if args.policies < 1:
         print(f"error: --policies={args.policies} (allowed: an integer >= 1)", file=sys.stderr)
         sys.exit(2)
-    check = load_check_config(CONF_DIR / "learn_check.yaml")
+    try:
+        check = load_check_config(args.config)
+    except (OSError, ValueError) as exc:
+        print(f"error: --config={args.config}: {exc}", file=sys.stderr)
+        sys.exit(2)
     cfg = compose_config([f"preset={check['preset']}", f"task={check['task']}"])
     thresholds = args.thresholds or sorted(set(check["thresholds"].values()))
     min_gain = float(check.get("min_gain_over_shuffled_order") or 0.0)

@@ -1,0 +1,71 @@
+"""The candidate task point_mass_dense (docs/learning-check.md "point_mass_dense"): its recorded runs
+judged by the check's own rules at a threshold above every untrained feedback law drawn on it, with
+the best constant action to beat and the order test on."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+from shiftnorm.config.compose import CONF_DIR
+from shiftnorm.learn_check import load_check_config
+from shiftnorm.learn_check_judge import RunResult, judge, paired_differences
+from shiftnorm.learn_check_store import read_curve
+
+CURVES = Path(__file__).resolve().parents[1] / "docs" / "learning-check"
+# the shipped rules (score = the mean of the last 2 evaluations, the order test's gain of 30, 1 of n)
+# with the candidate's threshold: 700, above the best of the 200 untrained feedback laws drawn on
+# seeds 1 and 2 (692.8, seed 1)
+CHECK = {
+    **load_check_config(CONF_DIR / "learn_check.yaml"),
+    "task": "point_mass_dense",
+    "thresholds": {"drqv2": 700, "shiftnorm": 700},
+    "min_gain_over_shuffled_order": 30,
+}
+BEST_CONSTANT = {1: 65.2}  # the best constant action on seed 1, as the command measured it
+# each 120k-frame run's order test as the command printed it: (closed loop, own actions shuffled)
+ORDER = {"PM3": (683.2, 272.1), "PM4": (717.9, 210.1)}
+
+
+def _run(name: str, agent: str, seed: int, control_of: str | None = None) -> RunResult:
+    kind = "random" if agent == "random" else "candidate" if control_of is None else "control"
+    (path,) = CURVES.glob(f"{kind}-{name}-*seed{seed}.csv")
+    run = RunResult(agent, seed, name, "FINISHED", 0, 0.0, read_curve(path), control_of=control_of)
+    if name in ORDER:
+        run = replace(run, closed_loop_return=ORDER[name][0], shuffled_return=ORDER[name][1])
+    return run
+
+
+def test_at_120k_frames_both_learners_pass_seed_1_far_above_chance() -> None:
+    random = _run("PM1", "random", 1)
+    drqv2, shiftnorm = _run("PM3", "drqv2", 1), _run("PM4", "shiftnorm", 1)
+    assert round(random.mean_return, 1) == 48.7
+    assert round(drqv2.score(2), 1) == 822.9 and round(shiftnorm.score(2), 1) == 731.4
+    assert judge(CHECK, [random, drqv2, shiftnorm], BEST_CONSTANT) == []
+    # paired on the seed, one budget for both: ShiftNorm - DrQ-v2
+    assert round(paired_differences(CHECK, [random, drqv2, shiftnorm])["shiftnorm - drqv2"][1], 1) == -91.5
+
+
+def test_the_60k_frame_runs_are_the_120k_ones_stopped_early_and_fail_the_threshold() -> None:
+    """PM1 (DrQ-v2, 60k frames) and PM2 (ShiftNorm, 30k) are PM3 and PM4 to the printed digit up to
+    their end: the budget changes nothing before it, and the runs repeat on this machine type."""
+    random = _run("PM1", "random", 1)
+    pm1, pm3 = _run("PM1", "drqv2", 1), _run("PM3", "drqv2", 1)
+    pm2, pm4 = _run("PM2", "shiftnorm", 1), _run("PM4", "shiftnorm", 1)
+    assert pm3.curve[: len(pm1.curve)] == pm1.curve and pm4.curve[: len(pm2.curve)] == pm2.curve
+    assert judge(CHECK, [random, pm1], BEST_CONSTANT) == [
+        "drqv2 seed 1: mean of the last 2 eval returns 299.5 < threshold 700",
+        "drqv2: 0 of 1 seeds reached its threshold; at least 1 must",
+    ]
+
+
+def test_a_pass_without_the_order_gain_would_fail() -> None:
+    """PM3's score with its own actions in a random order scoring as its closed loop: not shown to act
+    on its pixels, so the threshold alone does not pass it."""
+    random, drqv2 = _run("PM1", "random", 1), _run("PM3", "drqv2", 1)
+    no_gain = replace(drqv2, shuffled_return=drqv2.closed_loop_return)
+    assert judge(CHECK, [random, no_gain], BEST_CONSTANT) == [
+        "drqv2 seed 1: its own actions in a random order score 683.2, 0.0 below its closed loop's 683.2 "
+        "(at least 30 needed): not shown to act on its pixels",
+        "drqv2: 0 of 1 seeds reached its threshold; at least 1 must",
+    ]
