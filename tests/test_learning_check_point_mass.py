@@ -69,3 +69,52 @@ def test_a_pass_without_the_order_gain_would_fail() -> None:
         "(at least 30 needed): not shown to act on its pixels",
         "drqv2: 0 of 1 seeds reached its threshold; at least 1 must",
     ]
+
+
+def test_drqv2_seed_2_fails_at_120k_frames_and_one_of_two_seeds_passes_the_agent() -> None:
+    """PM5, DrQ-v2's seed 2 at 120k frames: below 15 until 80k frames, 135.6, a fail; judged with
+    seed 1 (PM3) the agent passes "1 of n" (the shipped k), which a 5% failure rate cannot rest on."""
+    randoms = [_run("PM1", "random", 1), _run("PM5", "random", 2)]
+    pm3, pm5 = _run("PM3", "drqv2", 1), _run("PM5", "drqv2", 2)
+    assert round(randoms[1].mean_return, 1) == 29.4 and round(pm5.score(2), 1) == 135.6
+    constants = {**BEST_CONSTANT, 2: 41.9}
+    assert judge(CHECK, [randoms[1], pm5], constants) == [
+        "drqv2 seed 2: mean of the last 2 eval returns 135.6 < threshold 700",
+        "drqv2: 0 of 1 seeds reached its threshold; at least 1 must",
+    ]
+    assert judge(CHECK, [*randoms, pm3, pm5], constants) == []
+
+
+def test_the_blind_control_of_drqv2_stays_at_chance_on_seed_1() -> None:
+    """PM6: DrQ-v2 whose losses see another transition's pixels, seed 1, 120k frames (the CPU's fast
+    mode, bf16, on the AVX-512 BF16 EPYC): never above 14, caught far below 700, where the healthy
+    build scored 822.9 (PM3, fp32) on the same seed."""
+    random, drqv2 = _run("PM1", "random", 1), _run("PM3", "drqv2", 1)
+    blind = _run("PM6", "blind", 1, control_of="drqv2")
+    assert max(r for _, r in blind.curve) < 14 and round(blind.score(2), 1) == 5.5
+    assert judge(CHECK, [random, drqv2, blind], BEST_CONSTANT) == []
+    # the same wiring catches a control that scores as the healthy build
+    seeing = replace(blind, curve=drqv2.curve)
+    assert judge(CHECK, [random, drqv2, seeing], BEST_CONSTANT) == [
+        "control blind seed 1: mean of the last 2 eval returns 822.9 >= drqv2's threshold 700; "
+        "the check cannot tell this broken build from a healthy one"
+    ]
+
+
+def test_in_the_fast_mode_drqv2_fails_both_seeds_and_scores_as_its_blind_control() -> None:
+    """PM7 and PM8: DrQ-v2 at 120k frames in the CPU's fast mode (bf16, compiled, on the AVX-512
+    BF16 EPYC), seeds 1 and 2: 6.2 and 10.8, at chance, where fp32 on the AVX2 EPYC scored 822.9
+    on seed 1 (PM3). Seed 1's healthy build and its blind control (PM6) score within 1 of each
+    other: at this budget whether DrQ-v2 learns point_mass_dense is a draw of seed and rounding."""
+    randoms = [_run("PM1", "random", 1), _run("PM5", "random", 2)]
+    pm7, pm8 = _run("PM7", "drqv2", 1), _run("PM8", "drqv2", 2)
+    blind = _run("PM6", "blind", 1, control_of="drqv2")
+    assert (round(pm7.score(2), 1), round(pm8.score(2), 1)) == (6.2, 10.8)
+    assert abs(pm7.score(2) - blind.score(2)) < 1
+    # the fp32 and bf16 runs of seed 1 agree to 0.01 for 20k frames, then part (30k: 15.3 against 5.6)
+    pm3 = _run("PM3", "drqv2", 1)
+    assert all(abs(a[1] - b[1]) < 0.01 for a, b in zip(pm7.curve[:3], pm3.curve[:3], strict=True))
+    assert pm3.curve[3][1] - pm7.curve[3][1] > 9
+    assert judge(CHECK, [*randoms, pm7, pm8], {**BEST_CONSTANT, 2: 41.9})[-1] == (
+        "drqv2: 0 of 2 seeds reached its threshold; at least 1 must"
+    )
