@@ -118,3 +118,21 @@ def test_in_the_fast_mode_drqv2_fails_both_seeds_and_scores_as_its_blind_control
     assert judge(CHECK, [*randoms, pm7, pm8], {**BEST_CONSTANT, 2: 41.9})[-1] == (
         "drqv2: 0 of 2 seeds reached its threshold; at least 1 must"
     )
+
+
+def test_a_shorter_anneal_learns_seed_1_in_the_fast_mode_yet_misses_700_and_not_seeds_2_and_3() -> None:
+    """PM9-PM11: DrQ-v2's noise annealed over 2.5k env steps (20k frames) instead of 10k (80k at
+    action repeat 8), fast mode. Seed 1 leaves chance where PM7 (10k) never did, its best evaluations
+    above every untrained law drawn (692.8), but ends at 556.5 and 684.5: 620.5 fails 700. Seeds 2
+    and 3 stay at chance (seed 2 as at 10k steps in both modes, PM5 and PM8)."""
+    randoms = [_run("PM1", "random", 1), _run("PM5", "random", 2), _run("PM11", "random", 3)]
+    pm9, pm10, pm11 = _run("PM9", "drqv2", 1), _run("PM10", "drqv2", 2), _run("PM11", "drqv2", 3)
+    assert max(r for _, r in pm9.curve) > 850 and sum(r > 692.8 for _, r in pm9.curve) == 2
+    assert [round(r.score(2), 1) for r in (pm9, pm10, pm11)] == [620.5, 12.9, 4.4]
+    assert round(randoms[2].mean_return, 1) == 46.5
+    assert judge(CHECK, [*randoms, pm9, pm10, pm11], {**BEST_CONSTANT, 2: 41.9, 3: 88.1}) == [
+        "drqv2 seed 1: mean of the last 2 eval returns 620.5 < threshold 700",
+        "drqv2 seed 2: mean of the last 2 eval returns 12.9 < threshold 700",
+        "drqv2 seed 3: mean of the last 2 eval returns 4.4 < threshold 700",
+        "drqv2: 0 of 3 seeds reached its threshold; at least 1 must",
+    ]
