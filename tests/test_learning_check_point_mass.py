@@ -22,7 +22,7 @@ CHECK = {
     "thresholds": {"drqv2": 700, "shiftnorm": 700},
     "min_gain_over_shuffled_order": 30,
 }
-BEST_CONSTANT = {1: 65.2}  # the best constant action on seed 1, as the command measured it
+BEST_CONSTANT = {1: 65.2, 2: 41.9, 3: 88.1}  # the best constant action per seed, as the command measured it
 # each 120k-frame run's order test as the command printed it: (closed loop, own actions shuffled)
 ORDER = {"PM3": (683.2, 272.1), "PM4": (717.9, 210.1)}
 
@@ -77,12 +77,11 @@ def test_drqv2_seed_2_fails_at_120k_frames_and_one_of_two_seeds_passes_the_agent
     randoms = [_run("PM1", "random", 1), _run("PM5", "random", 2)]
     pm3, pm5 = _run("PM3", "drqv2", 1), _run("PM5", "drqv2", 2)
     assert round(randoms[1].mean_return, 1) == 29.4 and round(pm5.score(2), 1) == 135.6
-    constants = {**BEST_CONSTANT, 2: 41.9}
-    assert judge(CHECK, [randoms[1], pm5], constants) == [
+    assert judge(CHECK, [randoms[1], pm5], BEST_CONSTANT) == [
         "drqv2 seed 2: mean of the last 2 eval returns 135.6 < threshold 700",
         "drqv2: 0 of 1 seeds reached its threshold; at least 1 must",
     ]
-    assert judge(CHECK, [*randoms, pm3, pm5], constants) == []
+    assert judge(CHECK, [*randoms, pm3, pm5], BEST_CONSTANT) == []
 
 
 def test_the_blind_control_of_drqv2_stays_at_chance_on_seed_1() -> None:
@@ -115,7 +114,7 @@ def test_in_the_fast_mode_drqv2_fails_both_seeds_and_scores_as_its_blind_control
     pm3 = _run("PM3", "drqv2", 1)
     assert all(abs(a[1] - b[1]) < 0.01 for a, b in zip(pm7.curve[:3], pm3.curve[:3], strict=True))
     assert pm3.curve[3][1] - pm7.curve[3][1] > 9
-    assert judge(CHECK, [*randoms, pm7, pm8], {**BEST_CONSTANT, 2: 41.9})[-1] == (
+    assert judge(CHECK, [*randoms, pm7, pm8], BEST_CONSTANT)[-1] == (
         "drqv2: 0 of 2 seeds reached its threshold; at least 1 must"
     )
 
@@ -130,7 +129,7 @@ def test_a_shorter_anneal_learns_seed_1_in_the_fast_mode_yet_misses_700_and_not_
     assert max(r for _, r in pm9.curve) > 850 and sum(r > 692.8 for _, r in pm9.curve) == 2
     assert [round(r.score(2), 1) for r in (pm9, pm10, pm11)] == [620.5, 12.9, 4.4]
     assert round(randoms[2].mean_return, 1) == 46.5
-    assert judge(CHECK, [*randoms, pm9, pm10, pm11], {**BEST_CONSTANT, 2: 41.9, 3: 88.1}) == [
+    assert judge(CHECK, [*randoms, pm9, pm10, pm11], BEST_CONSTANT) == [
         "drqv2 seed 1: mean of the last 2 eval returns 620.5 < threshold 700",
         "drqv2 seed 2: mean of the last 2 eval returns 12.9 < threshold 700",
         "drqv2 seed 3: mean of the last 2 eval returns 4.4 < threshold 700",

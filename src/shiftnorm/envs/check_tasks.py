@@ -9,7 +9,7 @@ target is) and what it measured.
 
 ``point_mass_dense`` is point_mass_easy (same dynamics, start states, fixed target at the centre and
 control cost) with a shaped reward, a Gaussian fall-off to 0.1 at ``margin`` beyond the target, and
-the mass drawn 3x its radius so that it covers ~4 px of a 48 px frame (the suite's covers ~1.5).
+the mass drawn 3x its radius so that it is ~4 px across in a 48 px frame (the suite's ~1.5).
 Contacts are off in point_mass's model and its mass is given, so the radius changes the pixels only.
 A constant action drives the mass into a corner and the start is uniform over the arena, so no
 state-blind policy can hold it near the centre; a policy that sees where it is can
